@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import __version__
-from ..core.errors import ShgridWarning
+from ..core.errors import OutOfSpaceError, ShgridWarning
 from ..volume.record import probe_records
 from ..volume.volume import ProbeVolume
 from .capture import delta_lights_at_probes
@@ -108,6 +108,10 @@ def bake(scene, settings: BakeSettings | None = None, options: RunOptions | None
         Options that do not work together, a missing cube-map folder, a bake too big for the
         memory or the disk, another bake's checkpoint, a checkpoint another bake is writing
         (its lock, ``CHECKPOINT.lock``, names the process and host).
+    OutOfSpaceError
+        A brick or the manifest had no room on the disk (a full disk, a quota, a file-size limit):
+        one line naming the file and the bytes it needed. The finished bricks of a ``checkpoint``
+        are kept, and ``resume=True`` continues once there is room.
 
     Warns
     -----
@@ -206,6 +210,10 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
         if wanted:
             write_cubemaps(run.save_cubemaps, s.face_size, scene.grid, maps)
         finished = True
+    except OutOfSpaceError as e:
+        if temporary:
+            raise
+        raise e.with_then(f"resume the bake (its finished bricks are kept in {store_dir})") from None
     finally:
         runner.close(keep=run.keep_checkpoint if finished else True)
     report.seconds["total"] = time.perf_counter() - t_start

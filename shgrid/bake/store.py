@@ -9,6 +9,7 @@ brick that is missing, short, corrupt or not recorded is baked again, with one w
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -63,17 +64,31 @@ class Store:
         return os.path.join(self.path, name)
 
     def _write_manifest(self):
-        with atomic_output(self._file(MANIFEST)) as tmp, open(tmp, "w") as f:
-            json.dump(self.manifest, f, indent=1, sort_keys=True)
+        text = json.dumps(self.manifest, indent=1, sort_keys=True)
+        with atomic_output(self._file(MANIFEST), len(text)) as tmp, open(tmp, "w") as f:
+            f.write(text)
 
-    def _commit(self, name, write):
-        """Write brick file ``name`` atomically with ``write(file)``, then record its checksum."""
-        with atomic_output(self._file(name)) as tmp:
+    def _commit(self, name, write, size=None):
+        """Write brick file ``name`` atomically with ``write(file)`` (about ``size`` bytes), then
+        record its checksum.
+
+        A brick is done only once both are on the disk. Where there is no room for the brick, the
+        manifest is as it was; where there is none for the manifest after it (the old manifest is
+        kept whole, by :func:`atomic_output`), the brick file is removed again, so the checkpoint
+        holds only recorded bricks and a resumed bake redoes this one without a warning."""
+        path = self._file(name)
+        with atomic_output(path, size) as tmp:
             with open(tmp, "wb") as f:
                 write(f)
-            digest, size = sha256_file(tmp)
-        self.manifest[BRICKS][name] = {"sha256": digest, "bytes": size}
-        self._write_manifest()
+            digest, nbytes = sha256_file(tmp)
+        self.manifest[BRICKS][name] = {"sha256": digest, "bytes": nbytes}
+        try:
+            self._write_manifest()
+        except BaseException:
+            del self.manifest[BRICKS][name]
+            with contextlib.suppress(OSError):
+                os.remove(path)
+            raise
         self.verified.add(name)
 
     def _problem(self, name) -> str | None:
@@ -127,7 +142,7 @@ class Store:
         self.verified.discard(name)
 
     def save_array(self, name, array):
-        self._commit(name, lambda f: np.save(f, array))
+        self._commit(name, lambda f: np.save(f, array), array.nbytes + 128)
 
     def load_array(self, name, mmap=False):
         return np.load(self._file(name), mmap_mode="r" if mmap else None, allow_pickle=False)
@@ -149,7 +164,8 @@ class Store:
         arrays["front_hits"] = np.array(cap["front_hits"])
         arrays["map_probes"] = np.array(sorted(cap["maps"]), np.int64)
         arrays["maps"] = np.array([cap["maps"][p] for p in sorted(cap["maps"])], np.float32)
-        self._commit(f"capture_{i:05d}.npz", lambda f: np.savez(f, **arrays))
+        size = sum(np.asarray(a).nbytes + 256 for a in arrays.values())  # members and their headers
+        self._commit(f"capture_{i:05d}.npz", lambda f: np.savez(f, **arrays), size)
 
     def load_capture(self, i):
         with np.load(self._file(f"capture_{i:05d}.npz"), allow_pickle=False) as d:

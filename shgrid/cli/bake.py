@@ -26,6 +26,8 @@ def _bake_locked(args, scene_path, output, checkpoint) -> None:
     import shutil
 
     from ..bake import BakeSettings, RunOptions, bake
+    from ..bake.estimate import check_size
+    from ..core.errors import OutOfSpaceError
     from ..scene import load_scene
 
     if args.force and not args.resume and os.path.isdir(checkpoint):
@@ -37,9 +39,11 @@ def _bake_locked(args, scene_path, output, checkpoint) -> None:
     settings = BakeSettings.from_table(scene.bake, where=scene_path).with_overrides(
         {key: getattr(args, key) for key in ("face_size", "bounces", "texel_samples", "light_samples", "seed",
                                              "backface_threshold")}, cli=True)
+    # The checkpoint outlives the bake until the volume is written (below): a volume that cannot be
+    # written leaves every brick, and --resume only assembles it again.
     options = RunOptions(brick_probes=args.brick, save_cubemaps=args.save_cubemaps, cubemap_probes=probes,
                          progress=True, checkpoint=None if args.dask else checkpoint, resume=args.resume,
-                         keep_checkpoint=args.keep_checkpoint, dask=args.dask, reproducible=args.reproducible)
+                         keep_checkpoint=True, dask=args.dask, reproducible=args.reproducible)
     options.check()
     if args.save_cubemaps and not args.force and os.path.isdir(args.save_cubemaps):
         # The probes' cube maps are outputs too: kept unless --force, checked before the bake.
@@ -49,17 +53,35 @@ def _bake_locked(args, scene_path, output, checkpoint) -> None:
             path = os.path.join(args.save_cubemaps, f"probe_{i}_{j}_{k}.exr")
             if os.path.exists(path):
                 raise ShgridError(f"{path}: already exists; pass --force to replace it")
+    # Room for the checkpoint and the volume, before anything is traced (the bake checks its memory).
+    check_size(scene, settings, args.brick, None if args.dask else checkpoint, output, args.half)
     nx, ny, nz = scene.grid.dims
     print(f"baking {scene.name}: {nx} x {ny} x {nz} = {scene.grid.count} probes, face {settings.face_size}, "
           f"bounces {settings.bounces}, {scene.triangle_count:,} triangles", file=sys.stderr)
+    resume = "run the same command with --resume"
     try:
         volume, report = bake(scene, settings, options)
     except KeyboardInterrupt:
         if not args.dask and os.path.isdir(checkpoint):
-            raise ShgridError(f"interrupted; finished bricks are kept in {checkpoint}: run the same command "
-                              "with --resume to continue") from None
+            raise ShgridError(f"interrupted; finished bricks are kept in {checkpoint}: {resume} to continue") from None
         raise
-    volume.save(output, half=args.half)
+    except OutOfSpaceError as e:
+        if args.dask:  # the workers kept the bricks, and they are gone
+            raise e.with_then("bake again") from None
+        raise e.with_then(f"{resume} (the finished bricks are kept in {checkpoint})") from None
+    try:
+        volume.save(output, half=args.half)
+    except OutOfSpaceError as e:
+        if args.dask:
+            raise e.with_then("bake again (a --dask bake keeps no checkpoint)") from None
+        raise e.with_then(f"{resume}: every brick is kept in {checkpoint}, so it only writes the volume") from None
+    except ShgridError as e:
+        if args.dask:
+            raise
+        raise ShgridError(f"{e} (every brick is kept in {checkpoint}: {resume} to write the volume without "
+                          "baking again)") from None
+    if not args.dask and not args.keep_checkpoint:
+        shutil.rmtree(checkpoint, ignore_errors=True)
     secs = report.seconds
     conv = "" if report.converged else f" (not converged: last change {report.changes[-1]:.2%})"
     print(f"{output}: {report.probes} probes, {report.invalid_probes} invalid, {report.bounces} bounce(s)"

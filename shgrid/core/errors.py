@@ -12,3 +12,22 @@ class ShgridError(Exception):
 
 class ShgridWarning(UserWarning):
     """Something suspicious in the input that does not stop the job (negative radiance, ...)."""
+
+
+class OutOfSpaceError(ShgridError):
+    """An output that could not be written for want of room: a full disk, a quota, a file-size limit.
+
+    One line: ``{path}: {what}: {needed}; {remedy}, then {then}``. ``path`` is the file being
+    written (its final name), ``needed`` says the bytes it needed and the room there was (the free
+    space, or the limit); ``remedy`` is what to do about it ("free space on ..."), ``then`` how to
+    go on: "run the command again" by default, "run the same command with --resume" for a bake
+    whose finished bricks are kept (:meth:`with_then`).
+    """
+
+    def __init__(self, path: str, what: str, needed: str, remedy: str, then: str = "run the command again"):
+        self.path, self.what, self.needed, self.remedy, self.then = path, what, needed, remedy, then
+        super().__init__(f"{path}: {what}: {needed}; {remedy}, then {then}")
+
+    def with_then(self, then: str) -> "OutOfSpaceError":
+        """The same error with another way to go on once there is room."""
+        return OutOfSpaceError(self.path, self.what, self.needed, self.remedy, then)

@@ -3,8 +3,10 @@
 Every file shgrid writes goes through :func:`atomic_output`: a temporary file in the destination
 folder, flushed to the disk (``os.fsync``), then ``os.replace`` and a flush of the folder, so an
 interrupted or failed run, or a power loss, leaves no half-written file and the previous result
-untouched (docs/durability.md says what the disk must do for that). Arrays are read with ``allow_pickle=False``: user files are never
-unpickled.
+untouched (docs/durability.md says what the disk must do for that). A write that runs out of room
+(a full disk, a quota, a file-size limit), whoever made it, becomes one :class:`OutOfSpaceError` line
+naming the file and the bytes it needed (:func:`out_of_space`). Arrays are read with
+``allow_pickle=False``: user files are never unpickled.
 """
 
 from __future__ import annotations
@@ -15,13 +17,14 @@ import hashlib
 import json
 import os
 import secrets
+import shutil
 import zipfile
 import zlib
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ShgridError
+from .errors import OutOfSpaceError, ShgridError
 
 ARRAY_SUFFIXES = (".npy", ".npz", ".json", ".csv")
 # What np.load and the members of an .npz raise on a damaged file: truncated (EOFError, BadZipFile),
@@ -31,8 +34,15 @@ ARRAY_SUFFIXES = (".npy", ".npz", ".json", ".csv")
 NPZ_ERRORS = (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError)
 
 
+# What a write that ran out of room fails with: the file system is full (ENOSPC), the user's quota
+# is spent (EDQUOT), or the file passed the process's file-size limit (EFBIG: RLIMIT_FSIZE, ``ulimit
+# -f``; Python ignores SIGXFSZ, so the write fails instead of killing the process) or the largest
+# file its file system holds.
+NO_ROOM = tuple(code for code in (errno.ENOSPC, getattr(errno, "EDQUOT", None), errno.EFBIG) if code is not None)
+
+
 @contextlib.contextmanager
-def atomic_output(path):
+def atomic_output(path, size: int | None = None):
     """Context manager for writing ``path`` atomically.
 
     Yields the path of a temporary file in the same folder (``.{name}.tmp-{pid}-{random}{suffix}``;
@@ -41,12 +51,24 @@ def atomic_output(path):
     given the path), replaces ``path`` (``os.replace``, atomic on one file system) and the folder is
     flushed (:func:`fsync_folder`), so that the new name survives a power loss too; when the block
     raises, the temporary is removed, any previous ``path`` is left as it was and the exception
-    propagates.
+    propagates, as one :class:`OutOfSpaceError` line where the write ran out of room
+    (:func:`no_room_errno`, :func:`out_of_space`).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write; its folder must exist.
+    size : int, optional
+        About how many bytes the file will take, for the message when there is no room for it
+        (without it, the message gives the bytes written when the write failed).
 
     Raises
     ------
+    OutOfSpaceError
+        The disk, the quota or the file-size limit had no room for the file (also when a library
+        that wrote it reported that its own way, or wrote a file cut at the file-size limit).
     ShgridError
-        The folder does not exist, ``path`` is a folder, or the final rename fails.
+        The folder does not exist, ``path`` is a folder, or the write, flush or final rename fails.
     """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
@@ -60,20 +82,131 @@ def atomic_output(path):
     try:
         yield tmp
         if os.path.exists(tmp):  # a writer that wrote nothing fails at the rename, with its message
+            limit = fsize_limit()
+            if limit is not None and os.path.getsize(tmp) >= limit:
+                # A library that swallowed its EFBIG (VTK logs it) leaves a file cut at the limit.
+                raise OSError(errno.EFBIG, os.strerror(errno.EFBIG), tmp)
             fsync_file(tmp)
         try:
             os.replace(tmp, path)
         except OSError as e:
+            if e.errno in NO_ROOM:
+                raise
             raise ShgridError(
                 f"{path}: cannot replace the file ({e.strerror or e}); check the folder's permissions"
             ) from None
         fsync_folder(folder)
-    except OSError as e:
-        raise ShgridError(f"{path}: cannot write ({e.strerror or e}); check the folder's permissions and free space") from None
+    except Exception as e:
+        written = _size_or_none(tmp)
+        code = no_room_errno(e, tmp)
+        if code is not None:
+            raise out_of_space(path, code, size, written) from None
+        if isinstance(e, OSError):
+            raise ShgridError(f"{path}: cannot write ({e.strerror or e}); check the folder's permissions and "
+                              "free space") from None
+        raise
     finally:
         # After a successful replace the temporary is gone; otherwise remove what is left of it.
         with contextlib.suppress(OSError):
             os.remove(tmp)
+
+
+def _size_or_none(path) -> int | None:
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return None
+
+
+def fsize_limit() -> int | None:
+    """This process's file-size limit in bytes (``RLIMIT_FSIZE``, ``ulimit -f``), None when unlimited."""
+    try:
+        import resource
+    except ImportError:  # Windows: no such limit
+        return None
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    return None if soft == resource.RLIM_INFINITY else soft
+
+
+def no_room_errno(error: BaseException, tmp=None) -> int | None:
+    """ENOSPC, EDQUOT or EFBIG when ``error`` comes from a write that ran out of room, else None.
+
+    Writers report it their own ways: an OSError with the errno (Python's files), a short write
+    without one (``numpy.ndarray.tofile``: "N requested and M written"), a message that ends in the
+    system's text (OpenEXR: "Failed to write pixel data ... File too large."). So: the errno
+    anywhere in the chain of exceptions, else the system's message for one of them, else one byte
+    appended to the half-written temporary ``tmp`` (about to be removed) failing the same way.
+    """
+    seen = set()
+    e = error
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in NO_ROOM:
+            return e.errno
+        text = str(e).lower()
+        for code in NO_ROOM:
+            if os.strerror(code).lower() in text:
+                return code
+        e = e.__cause__ or e.__context__
+    if tmp is None or not os.path.isfile(tmp):
+        return None
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_APPEND)
+    except OSError:
+        return None
+    try:
+        os.write(fd, b"\0")
+    except OSError as probe:
+        return probe.errno if probe.errno in NO_ROOM else None
+    finally:
+        os.close(fd)
+    return None
+
+
+def format_bytes(n: int) -> str:
+    """``"49,280 bytes (48.1 KiB)"``: the exact count, and a rounded one past a KiB."""
+    n = int(n)
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= scale:
+            return f"{n:,} bytes ({n / scale:.1f} {unit})"
+    return f"{n:,} bytes"
+
+
+def free_bytes(folder) -> int | None:
+    """Free bytes on the file system of ``folder`` for this user (``shutil.disk_usage``), None when unknown."""
+    try:
+        return shutil.disk_usage(folder).free
+    except OSError:
+        return None
+
+
+def out_of_space(path, code: int, size: int | None = None, written: int | None = None) -> OutOfSpaceError:
+    """The one line for output ``path`` that had no room: the disk was full (ENOSPC), the quota spent
+    (EDQUOT) or the file-size limit reached (EFBIG, ``code``); ``size`` is about what the file needs,
+    ``written`` the bytes written when it failed (used when ``size`` is unknown)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if size:
+        need = f"it needs about {format_bytes(max(size, written or 0))}"
+    elif written:
+        need = f"it needs more than the {format_bytes(written)} written when the write failed"
+    else:
+        need = "it needs more room than there was"
+    free = free_bytes(folder)
+    free_text = "" if free is None else f"{format_bytes(free)} are free on its file system"
+    if code == errno.EFBIG:
+        limit = fsize_limit()
+        if limit is not None:
+            return OutOfSpaceError(path, "file too large for this process's file-size limit",
+                                   f"{need} and the limit (ulimit -f) is {format_bytes(limit)}",
+                                   "raise the limit (ulimit -f unlimited)")
+        return OutOfSpaceError(path, "file too large for its file system", need,
+                               "write it to a file system that takes larger files")
+    if code == errno.ENOSPC:
+        return OutOfSpaceError(path, "no space left on the device", f"{need}{' and ' if free_text else ''}{free_text}",
+                               f"free space in {folder} (or write the file elsewhere)")
+    return OutOfSpaceError(path, "disk quota exceeded", f"{need}{f' ({free_text})' if free_text else ''}",
+                           "free space within your quota or have it raised")
 
 
 def fsync_file(path) -> None:
@@ -169,7 +302,12 @@ def save_arrays(path, main: np.ndarray, key: str, columns=None, extra: dict | No
     """
     suffix = _suffix(path, ARRAY_SUFFIXES)
     extra = extra or {}
-    with atomic_output(path) as tmp:
+    values = np.asarray(main).size + sum(np.asarray(v).size for v in extra.values())
+    # .npy/.npz: the arrays and their headers; text: about 24 (JSON) or 16 (CSV) characters a number.
+    per_value = {".json": 24, ".csv": 16}.get(suffix)
+    size = (values * per_value if per_value else
+            np.asarray(main).nbytes + sum(np.asarray(v).nbytes for v in extra.values())) + 128 * (1 + len(extra))
+    with atomic_output(path, size) as tmp:
         if suffix == ".npy":
             with open(tmp, "wb") as f:
                 np.save(f, main)

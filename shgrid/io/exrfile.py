@@ -394,7 +394,9 @@ def write_channels(path, channels, header_extra=None):
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     header.update(header_extra or {})
 
-    with atomic_output(path) as tmp:
+    # The planes uncompressed, the header's attributes and the offset table: about the file's size.
+    size = sum(px.nbytes for px in channels.values()) + 8 * len(next(iter(channels.values()), ())) + 4096
+    with atomic_output(path, size) as tmp:
         error = None
         with captured_output() as cap:
             try:

@@ -68,14 +68,15 @@ def write_volume(path, volume, half: bool = False) -> None:
     if suffix == ".exr":
         _write_exr(path, volume, half)
     elif suffix == ".npz":
-        with atomic_output(path) as tmp, open(tmp, "wb") as f:
-            arrays = {"coeffs": volume.coeffs, "validity": volume.validity}
-            if volume.indirect is not None:
-                arrays["indirect"] = volume.indirect
-            if volume.visibility is not None:
-                arrays["visibility"] = volume.visibility
-            header = header_values(volume.grid, volume.meta)
-            np.savez(f, **arrays, **{k: np.asarray(v) for k, v in header.items()})
+        arrays = {"coeffs": volume.coeffs, "validity": volume.validity}
+        if volume.indirect is not None:
+            arrays["indirect"] = volume.indirect
+        if volume.visibility is not None:
+            arrays["visibility"] = volume.visibility
+        header = {k: np.asarray(v) for k, v in header_values(volume.grid, volume.meta).items()}
+        size = sum(a.nbytes + 256 for a in (*arrays.values(), *header.values()))  # members and their headers
+        with atomic_output(path, size) as tmp, open(tmp, "wb") as f:
+            np.savez(f, **arrays, **header)
     else:
         raise ShgridError(f"{path}: a volume is saved as .exr or .npz, not {suffix or 'no suffix'!r}")
 
