@@ -224,6 +224,25 @@ ATOL_MITSUBA_E = 1e-5
 ROOT = Path(__file__).resolve().parent.parent  # the checkout under test
 
 
+@pytest.fixture
+def file_size_limit():
+    """``file_size_limit(nbytes)`` lowers this process's file-size limit (RLIMIT_FSIZE, ``ulimit -f``)
+    to ``nbytes``, ``file_size_limit(None)`` lifts it again, as the test's end does. Python ignores
+    SIGXFSZ, so a write past the limit fails with EFBIG, as on a full disk, instead of killing the
+    process: a real "no room" failure, without filling a disk."""
+    import signal
+
+    resource = pytest.importorskip("resource")
+    assert signal.getsignal(signal.SIGXFSZ) == signal.SIG_IGN
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+
+    def set_limit(nbytes):
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft if nbytes is None else nbytes, hard))
+
+    yield set_limit
+    set_limit(None)
+
+
 def child_env(drop=(), **env):
     """This process's environment for a child Python, with the checkout under test first on
     PYTHONPATH (an installed shgrid elsewhere must not answer), ``drop`` removed, ``env`` added."""
