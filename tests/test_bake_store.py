@@ -2,6 +2,7 @@
 and a checkpoint of another bake is refused."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -213,3 +214,157 @@ def test_missing_brick_recorded_in_the_manifest_is_rebaked(tmp_path, capsys):
     warned = [line for line in capsys.readouterr().err.splitlines() if line.startswith("shgrid: warning: ")]
     assert warned == [f"shgrid: warning: {gone}: checkpoint brick is missing; baking it again"]
     assert out.read_bytes() == ref.read_bytes()
+
+
+# --- no room: a brick, the manifest or the volume cannot be written ------------------------------
+
+SMALL_BAKE = ["--face-size", "4", "--bounces", "3", "--brick", "4", "--reproducible"]
+
+
+@pytest.fixture(scope="module")
+def small_reference(tmp_path_factory):
+    """The bytes of an uninterrupted reproducible bake of the furnace with SMALL_BAKE."""
+    ref = tmp_path_factory.mktemp("ref") / "ref.exr"
+    assert cli.main(["bake", FURNACE, "-o", str(ref), *SMALL_BAKE]) == 0
+    return ref.read_bytes()
+
+
+def assert_checkpoint_whole(ckpt):
+    """Every file of the checkpoint is recorded in its manifest with the right checksum, and nothing else
+    is there (no temporary, no unrecorded brick); the names recorded."""
+    import json
+
+    from shgrid.core.fileio import sha256_file
+
+    bricks = json.loads((ckpt / "manifest.json").read_text())["bricks"]
+    assert {p.name for p in ckpt.iterdir()} == set(bricks) | {"manifest.json"}
+    for name, entry in bricks.items():
+        assert sha256_file(ckpt / name) == (entry["sha256"], entry["bytes"]), name
+    return set(bricks)
+
+
+def one_error_line(err):
+    assert "Traceback" not in err, err
+    lines = [line for line in err.splitlines() if line.startswith("shgrid:")]
+    assert len(lines) == 1 and lines[0].startswith("shgrid: error: "), err
+    return lines[0][len("shgrid: error: "):]
+
+
+# A bake whose file-size limit (RLIMIT_FSIZE, ulimit -f) drops to half a rays file once its fourth
+# brick is traced: that brick's rays cannot be written (EFBIG, as a full disk gives ENOSPC).
+LIMIT_IN_FOURTH_BRICK = """
+import resource, sys
+import shgrid.bake.runners as runners
+from shgrid import cli
+real, calls = runners.capture_brick, []
+def capture_then_limit(*a, **k):
+    out = real(*a, **k)
+    calls.append(1)
+    if len(calls) == 4:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (out["rays"].nbytes // 2, resource.RLIM_INFINITY))
+    return out
+runners.capture_brick = capture_then_limit
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+def counting(monkeypatch, name):
+    """Replace runners.NAME with a wrapper that records each call's first probe; the list of them."""
+    calls, real = [], getattr(runners, name)
+
+    def wrapper(scene, s, b0, *a, **k):
+        calls.append(b0)
+        return real(scene, s, b0, *a, **k)
+
+    monkeypatch.setattr(runners, name, wrapper)
+    return calls
+
+
+def test_a_brick_with_no_room_stops_the_bake_keeps_the_others_and_resumes(tmp_path, small_reference, monkeypatch,
+                                                                         capsys):
+    out = tmp_path / "v.exr"
+    args = ["bake", FURNACE, "-o", str(out), *SMALL_BAKE]
+    r = subprocess.run([sys.executable, "-c", LIMIT_IN_FOURTH_BRICK, *args], env=child_env(drop=("SHGRID_DEBUG",)),
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    line = one_error_line(r.stderr)
+    ckpt = tmp_path / "v.exr.checkpoint"
+    rays = ckpt / "rays_00003.npy"
+    m = re.fullmatch(rf"{re.escape(str(rays))}: file too large for this process's file-size limit: it needs about "
+                     r"([\d,]+) bytes \(.*\) and the limit \(ulimit -f\) is ([\d,]+) bytes \(.*\); raise the limit "
+                     r"\(ulimit -f unlimited\), then run the same command with --resume \(the finished bricks are "
+                     rf"kept in {re.escape(str(ckpt))}\)", line)
+    assert m, line
+    needed, limit = (int(g.replace(",", "")) for g in m.groups())
+    # Bricks 0-2 whole and recorded; nothing of brick 3 (no half-written rays, no temporary).
+    assert assert_checkpoint_whole(ckpt) == {f"{kind}_{i:05d}.{ext}" for i in range(3)
+                                             for kind, ext in (("capture", "npz"), ("rays", "npy"))}
+    assert not out.exists()
+    captured = counting(monkeypatch, "capture_brick")
+    assert cli.main([*args, "--resume", "--keep-checkpoint"]) == 0
+    assert "warning" not in capsys.readouterr().err     # nothing to drop: the checkpoint held only whole bricks
+    assert captured == [12, 16, 20, 24]                 # only the bricks that were not finished
+    assert out.read_bytes() == small_reference           # byte-identical to the uninterrupted bake
+    # The bytes named are the brick's: its array and a .npy header (128 bytes counted, 64 to 192 written).
+    assert limit < needed and abs(needed - rays.stat().st_size) <= 64, (needed, rays.stat().st_size)
+
+
+def test_a_manifest_with_no_room_drops_its_brick_and_keeps_the_old_manifest(tmp_path, small_reference, monkeypatch,
+                                                                            capsys, file_size_limit):
+    out = tmp_path / "v.exr"
+    args = ["bake", FURNACE, "-o", str(out), *SMALL_BAKE, "--keep-checkpoint"]
+    ckpt = tmp_path / "v.exr.checkpoint"
+    real, before = runners.bounce_brick, {}
+
+    def bounce_then_limit(*a, **k):
+        # Bounce bricks are smaller than the manifest: the first one is written, its manifest cannot be.
+        if not before:
+            before["manifest"] = (ckpt / "manifest.json").read_bytes()
+            file_size_limit(len(before["manifest"]))
+        return real(*a, **k)
+
+    monkeypatch.setattr(runners, "bounce_brick", bounce_then_limit)
+    assert cli.main(args) == 2
+    file_size_limit(None)
+    line = one_error_line(capsys.readouterr().err)
+    assert line.startswith(f"{ckpt / 'manifest.json'}: file too large for this process's file-size limit: it needs "
+                           "about "), line
+    assert line.endswith(f"then run the same command with --resume (the finished bricks are kept in {ckpt})"), line
+    assert (ckpt / "manifest.json").read_bytes() == before["manifest"]  # the old manifest, whole
+    assert not any(n.startswith("bounce_") for n in assert_checkpoint_whole(ckpt))  # its brick removed again
+    monkeypatch.setattr(runners, "bounce_brick", real)
+    captured = counting(monkeypatch, "capture_brick")
+    assert cli.main([*args, "--resume"]) == 0
+    assert "warning" not in capsys.readouterr().err and captured == []
+    assert out.read_bytes() == small_reference
+
+
+def test_a_volume_with_no_room_keeps_every_brick_and_resume_only_writes_it(tmp_path, small_reference, monkeypatch,
+                                                                         capsys, file_size_limit):
+    from shgrid.volume import fileformat
+
+    out = tmp_path / "v.exr"
+    args = ["bake", FURNACE, "-o", str(out), *SMALL_BAKE]
+    ckpt = tmp_path / "v.exr.checkpoint"
+    real = fileformat.write_volume
+
+    def limited(*a, **k):  # the OpenEXR library writes it, and fails its own way ("File too large.")
+        file_size_limit(4096)
+        return real(*a, **k)
+
+    monkeypatch.setattr(fileformat, "write_volume", limited)
+    assert cli.main(args) == 2
+    file_size_limit(None)
+    line = one_error_line(capsys.readouterr().err)
+    assert re.fullmatch(rf"{re.escape(str(out))}: file too large for this process's file-size limit: it needs about "
+                        r"[\d,]+ bytes \(.*\) and the limit \(ulimit -f\) is 4,096 bytes \(4\.0 KiB\); raise the limit "
+                        r"\(ulimit -f unlimited\), then run the same command with --resume: every brick is kept in "
+                        rf"{re.escape(str(ckpt))}, so it only writes the volume", line), line
+    assert sorted(os.listdir(tmp_path)) == ["v.exr.checkpoint"]  # no volume, no temporary, the checkpoint
+    names = assert_checkpoint_whole(ckpt)
+    assert sum(n.startswith("capture_") for n in names) == 7 and sum(n.startswith("bounce_") for n in names) == 14
+    monkeypatch.setattr(fileformat, "write_volume", real)
+    captured, bounced = counting(monkeypatch, "capture_brick"), counting(monkeypatch, "bounce_brick")
+    assert cli.main([*args, "--resume"]) == 0
+    assert captured == [] and bounced == []                   # nothing baked again
+    assert out.read_bytes() == small_reference and not ckpt.exists()
