@@ -15,12 +15,14 @@ nothing else.
 """
 
 import contextlib
+import errno
 import io
 import json
 import math
 import os
 import re
 import signal
+import stat
 import struct
 import subprocess
 import sys
@@ -782,3 +784,68 @@ def test_fuzz_finds_are_refused(name, fuzz_dir, tmp_path):
     path.write_bytes(bytes(b))
     with _no_hang(name), pytest.raises(ShgridError, match=pattern):
         ProbeVolume.load(path)
+
+
+# --- outputs with no room: a full disk, a quota, a file-size limit ---------------------------------
+
+# Every command that writes a file, on the base inputs; {out}/NAME is the file the line must name.
+NO_ROOM = {
+    "project": ("project {faces} -o {out}/c.npy", "c.npy"),
+    "irradiance": ("irradiance {in}/coeffs.npy {in}/normals.npy -o {out}/e.csv", "e.csv"),
+    "query": ("query {in}/vol.exr {in}/pts.npy -o {out}/e.npy", "e.npy"),
+    "shade": ("shade {in}/vol.exr {in}/mesh.obj -o {out}/s.vtp", "s.vtp"),
+    "assemble": ("assemble {in}/probes.npz --min 0 0 0 --max 1 0 0 --dims 2 1 1 -o {out}/v.exr", "v.exr"),
+    "export-unity": ("export {in}/vol.exr --to unity -o {out}/u.json", "u.json"),
+    "export-threejs": ("export {in}/vol.exr --to threejs -o {out}/t.json", "t.bin"),  # its texels first
+    "export-gltf": ("export {in}/vol.exr --to gltf --probe 0 0 0 -o {out}/g.glb", "g.glb"),
+    "export-npz": ("export {in}/vol.exr --to npz -o {out}/v.npz", "v.npz"),
+}
+
+
+@pytest.mark.parametrize("name", list(NO_ROOM))
+def test_an_output_on_a_full_disk_is_one_line_and_leaves_nothing(name, tmp_path, base, capfd, monkeypatch):
+    # ENOSPC when the finished file is flushed, as file systems with delayed allocation (and NFS)
+    # report it: the same for every writer, whoever wrote the bytes.
+    argv_text, named = NO_ROOM[name]
+    _require(argv_text.split()[0])
+    inp, out, argv = _prepare(Case(argv_text, ""), tmp_path, base)
+    real_fsync = os.fsync
+
+    def fsync(fd):
+        if not stat.S_ISDIR(os.fstat(fd).st_mode):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real_fsync(fd)
+
+    monkeypatch.chdir(out)
+    before = _snapshot(tmp_path)
+    monkeypatch.setattr(os, "fsync", fsync)
+    code = cli.main(argv)
+    monkeypatch.setattr(os, "fsync", real_fsync)
+    captured = capfd.readouterr()
+    assert_refused(code, captured.out, captured.err,
+                   rf"^shgrid: error: {re.escape(str(out / named))}: no space left on the device: it needs "
+                   rf"(about|more than the) [\d,]+ bytes.* and [\d,]+ bytes.* are free on its file system; free space "
+                   rf"in {re.escape(str(out))} \(or write the file elsewhere\), then run the command again$")
+    assert _snapshot(tmp_path) == before, "files were added, removed or changed"
+
+
+def test_a_query_past_the_file_size_limit_is_one_line_and_keeps_the_previous_output(tmp_path, base, capfd,
+                                                                                   file_size_limit):
+    rng = np.random.default_rng(11)
+    pts = np.concatenate([rng.uniform(0, 1, (4000, 3)), rng.normal(size=(4000, 3))], axis=1)
+    np.save(tmp_path / "pts.npy", pts)
+    out = tmp_path / "e.npy"
+    argv = ["query", str(base / "vol.exr"), str(tmp_path / "pts.npy"), "-o", str(out), "--force"]
+    assert cli.main(argv) == 0  # also builds the query kernel: nothing but the output is written below
+    previous = out.read_bytes()
+    capfd.readouterr()
+    file_size_limit(16384)
+    code = cli.main(argv)
+    file_size_limit(None)
+    captured = capfd.readouterr()
+    assert_refused(code, captured.out, captured.err,
+                   rf"^shgrid: error: {re.escape(str(out))}: file too large for this process's file-size limit: it "
+                   r"needs about 48,128 bytes \(47\.0 KiB\) and the limit \(ulimit -f\) is 16,384 bytes \(16\.0 KiB\); "
+                   r"raise the limit \(ulimit -f unlimited\), then run the command again$")
+    assert len(previous) == 48_128  # the bytes named are the output's: 4000 x 3 float32 and the header
+    assert out.read_bytes() == previous and sorted(os.listdir(tmp_path)) == ["e.npy", "pts.npy"]

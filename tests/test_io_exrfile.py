@@ -11,7 +11,7 @@ import OpenEXR
 import pytest
 
 from shgrid.io import exr, exrfile
-from shgrid.core.errors import ShgridError, ShgridWarning
+from shgrid.core.errors import OutOfSpaceError, ShgridError, ShgridWarning
 
 DATA = Path(__file__).parent / "data"
 OPENEXR_IMAGES = DATA / "openexr-images"
@@ -291,4 +291,47 @@ def test_output_path_is_a_folder(tmp_path):
 def test_write_shape_errors(tmp_path, writer, shape, match):
     with pytest.raises(ShgridError, match=match):
         writer(tmp_path / "bad.exr", np.zeros(shape))
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_file_size_limit_is_one_line_naming_the_exr_and_its_bytes(tmp_path, file_size_limit):
+    # The library fails its own way (RuntimeError "... File too large."), translated into the one line.
+    path = tmp_path / "big.exr"
+    image = _rng(5).uniform(size=(64, 64, 3)).astype(np.float32)
+    exr.write_rgb(path, image)
+    before = path.read_bytes()
+    file_size_limit(4096)
+    with pytest.raises(OutOfSpaceError) as err:
+        exr.write_rgb(path, image)
+    file_size_limit(None)
+    _assert_one_line(err, path)
+    # 64 x 64 x 3 float32 planes (49,152 bytes), with the header and offset table counted.
+    assert re.search(r": file too large for this process's file-size limit: it needs about 53,760 bytes \(52\.5 KiB\) "
+                     r"and the limit \(ulimit -f\) is 4,096 bytes", str(err.value)), err.value
+    assert path.read_bytes() == before and os.listdir(tmp_path) == ["big.exr"]
+
+
+def test_a_full_disk_under_the_library_is_one_line_with_the_free_space(tmp_path, monkeypatch, capfd):
+    import collections
+    import shutil
+
+    class FullDisk:  # what the OpenEXR writer raises when write() answers ENOSPC, after a first chunk
+        def __init__(self, header, channels):
+            pass
+
+        def write(self, path):
+            with open(path, "wb") as f:
+                f.write(b"v/1\x01" + bytes(1000))
+            raise RuntimeError(f'Failed to write pixel data to image file "{path}". No space left on device.')
+
+    usage = collections.namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**9, 10**9 - 512, 512))
+    monkeypatch.setattr(exrfile.OpenEXR, "File", FullDisk)
+    path = tmp_path / "cube.exr"
+    with pytest.raises(OutOfSpaceError) as err:
+        exr.write_cubemap(path, _random_cube(size=2))
+    _assert_one_line(err, path)
+    assert str(err.value).endswith(" and 512 bytes are free on its file system; free space in "
+                                   f"{tmp_path} (or write the file elsewhere), then run the command again"), err.value
+    assert ": no space left on the device: it needs about " in str(err.value)
     assert os.listdir(tmp_path) == []

@@ -245,3 +245,32 @@ def test_gltf_shade_refuses_a_file_without_triangles(tmp_path, capfd):
     path.write_text(json.dumps({"asset": {"version": "2.0"}, "scenes": [{"nodes": []}], "scene": 0}))
     assert cli.main(["shade", uniform_volume(tmp_path / "u.exr"), str(path), "-o", str(tmp_path / "o.vtp")]) == 2
     assert "empty.gltf: the glTF's scene has no triangles to shade" in capfd.readouterr().err
+
+
+@pytest.mark.parametrize("suffix", [".vtp", ".ply"])
+def test_a_shaded_mesh_past_the_file_size_limit_is_one_line(suffix, tmp_path, capsys, file_size_limit):
+    # VTK's own XML writer crashed the process (SIGSEGV) when its write failed; .vtp is now written
+    # by Python, with the bytes mesh.save gives.
+    import os
+
+    import pyvista as pv
+
+    vol = sky_volume(tmp_path / "v.exr")
+    sphere = pv.Sphere(radius=0.5, theta_resolution=60, phi_resolution=60)
+    sphere.save(tmp_path / "s.stl")
+    out = tmp_path / f"shaded{suffix}"
+    shade_mesh(vol, tmp_path / "s.stl", out)
+    if suffix == ".vtp":
+        shaded = pv.read(out)
+        shaded.save(tmp_path / "again.vtp")
+        assert (tmp_path / "again.vtp").read_bytes() == out.read_bytes()
+        (tmp_path / "again.vtp").unlink()
+    previous = out.read_bytes()
+    capsys.readouterr()
+    file_size_limit(8192)
+    code = cli.main(["shade", str(tmp_path / "v.exr"), str(tmp_path / "s.stl"), "-o", str(out), "--force"])
+    file_size_limit(None)
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err, err
+    assert err.startswith(f"shgrid: error: {out}: file too large for this process's file-size limit: it needs about "), err
+    assert out.read_bytes() == previous and sorted(os.listdir(tmp_path)) == ["s.stl", f"shaded{suffix}", "v.exr"]

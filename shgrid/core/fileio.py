@@ -96,6 +96,8 @@ def atomic_output(path, size: int | None = None):
                 f"{path}: cannot replace the file ({e.strerror or e}); check the folder's permissions"
             ) from None
         fsync_folder(folder)
+    except OutOfSpaceError:
+        raise  # another file's (an atomic_output inside this one): its line names it
     except Exception as e:
         written = _size_or_none(tmp)
         code = no_room_errno(e, tmp)

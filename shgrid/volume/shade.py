@@ -179,6 +179,29 @@ def _write_ply(path, mesh, arrays: dict) -> None:
         f.write(face.tobytes())
 
 
+def _write_vtp(path, mesh) -> None:
+    """``mesh.save(path)``'s bytes (binary, zlib-compressed XML PolyData), written by Python.
+
+    VTK's XML writer crashes the process (SIGSEGV) when the disk refuses a write (a full disk, a
+    file-size limit): it writes into memory here, and Python's write fails with an error instead."""
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
+
+    writer = vtkXMLPolyDataWriter()
+    writer.SetInputData(mesh)
+    writer.SetDataModeToBinary()  # pyvista's defaults: binary (base64), zlib
+    writer.SetCompressorTypeToZLib()
+    writer.SetWriteToOutputString(True)
+    if not writer.Write():
+        raise ShgridError(f"{path}: VTK could not write the shaded mesh")
+    with open(path, "wb") as f:
+        f.write(writer.GetOutputString().encode("latin-1"))
+
+
+def _shaded_bytes(mesh, arrays) -> int:
+    """About the bytes of the shaded mesh file: points, arrays and triangles, uncompressed."""
+    return int(mesh.points.nbytes + sum(a.nbytes for a in arrays.values()) + 16 * mesh.n_cells + 4096)
+
+
 def shade_mesh(volume, mesh_path, out_path, albedo=None, options: QueryOptions | None = None, **query) -> str:
     """Write a copy of a mesh with point arrays ``irradiance``, ``radiosity``, ``radiance`` (RGB).
 
@@ -238,12 +261,12 @@ def shade_mesh(volume, mesh_path, out_path, albedo=None, options: QueryOptions |
     e = e.astype(np.float32)
     arrays = {"Normals": normals.astype(np.float32), "irradiance": e,
               "radiosity": (e * rho).astype(np.float32), "radiance": (e * rho / np.pi).astype(np.float32)}
-    with atomic_output(out_path) as tmp:
+    with atomic_output(out_path, _shaded_bytes(mesh, arrays)) as tmp:
         if suffix == ".vtp":
             shaded = mesh.copy()
             for k, v in arrays.items():
                 shaded.point_data[k] = v
-            shaded.save(tmp)
+            _write_vtp(tmp, shaded)
         else:
             _write_ply(tmp, mesh, dict(arrays))
     note = f", {outside} outside the volume (clamped)" if outside else ""
