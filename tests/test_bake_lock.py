@@ -144,3 +144,20 @@ def test_the_python_api_locks_its_checkpoint_and_the_cli_lock_is_reentrant(tmp_p
         bake(scene, options=opts)
         assert os.path.exists(lock_path(ckpt))
     assert not os.path.exists(lock_path(ckpt))
+
+
+def test_a_lock_with_no_room_is_one_line_and_leaves_no_lock(tmp_path, monkeypatch):
+    import errno
+
+    from shgrid.core.errors import OutOfSpaceError
+
+    def fsync(fd):  # the disk fills up as the lock's record is flushed
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    ckpt = str(tmp_path / "c")
+    with pytest.raises(OutOfSpaceError, match=rf"^{tmp_path / 'c.lock'}: no space left on the device: it needs about "
+                                              r"\d+ bytes and .* are free on its file system; free space in "):
+        with bake_lock(ckpt):
+            pass
+    assert os.listdir(tmp_path) == []  # no empty lock left to hold the next bake off

@@ -19,7 +19,7 @@ import time
 import warnings
 
 from ..core.errors import ShgridError, ShgridWarning
-from ..core.fileio import fsync_folder
+from ..core.fileio import NO_ROOM, fsync_folder, no_room_errno, out_of_space
 
 # A lock file that cannot be read yet may be one a bake is writing this instant; older than this,
 # it is what a crash between its creation and its first write left.
@@ -66,14 +66,27 @@ def _create(path) -> bool:
     except FileExistsError:
         return False
     except OSError as e:
+        if e.errno in NO_ROOM:
+            raise out_of_space(path, e.errno) from None
         raise ShgridError(f"{path}: cannot create the bake's lock file ({e.strerror or e}); "
                           "check the folder's permissions") from None
     rec = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
-    with os.fdopen(fd, "w") as f:
-        json.dump(rec, f)
-        f.flush()
-        os.fsync(f.fileno())
-    fsync_folder(os.path.dirname(path))
+    text = json.dumps(rec)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        fsync_folder(os.path.dirname(path))
+    except OSError as e:
+        # No lock half-written (an empty lock holds other bakes off for UNREADABLE_GRACE_S).
+        with contextlib.suppress(OSError):
+            os.remove(path)
+        code = no_room_errno(e)
+        if code is not None:
+            raise out_of_space(path, code, len(text)) from None
+        raise ShgridError(f"{path}: cannot write the bake's lock file ({e.strerror or e}); "
+                          "check the folder's permissions") from None
     return True
 
 

@@ -18,7 +18,7 @@ import warnings
 import numpy as np
 
 from ..core.errors import ShgridError, ShgridWarning
-from ..core.fileio import atomic_output, fsync_folder, sha256_file
+from ..core.fileio import NO_ROOM, atomic_output, fsync_folder, out_of_space, sha256_file
 
 MANIFEST = "manifest.json"
 BRICKS = "bricks"  # the manifest's record of finished brick files: name -> {"sha256", "bytes"}
@@ -55,9 +55,15 @@ class Store:
             self.manifest[BRICKS] = bricks
         else:
             parent_new = not os.path.isdir(path)
-            os.makedirs(path, exist_ok=True)
-            if parent_new:
-                fsync_folder(os.path.dirname(os.path.abspath(path)))  # the new folder's name, too
+            try:
+                os.makedirs(path, exist_ok=True)
+                if parent_new:
+                    fsync_folder(os.path.dirname(os.path.abspath(path)))  # the new folder's name, too
+            except OSError as e:
+                if e.errno in NO_ROOM:
+                    raise out_of_space(path, e.errno) from None
+                raise ShgridError(f"{path}: cannot create the checkpoint folder ({e.strerror or e}); check the "
+                                  "folder's permissions") from None
             self._write_manifest()
 
     def _file(self, name):
