@@ -188,8 +188,8 @@ def test_a_full_disk_or_quota_is_one_line_with_the_free_space(code, text, tmp_pa
         assert msg.endswith(f" and 4,096 bytes (4.0 KiB) are free on its file system; free space in {tmp_path} "
                             "(or write the file elsewhere), then run the command again"), msg
     else:
-        assert msg.endswith(" (4,096 bytes (4.0 KiB) are free on its file system); free space within your quota "
-                            "or have it raised, then run the command again"), msg
+        assert msg.endswith(", more than the quota leaves, while 4,096 bytes (4.0 KiB) are free on its file "
+                            "system; free space within your quota or have it raised, then run the command again"), msg
     assert out.read_bytes() == b"old" and os.listdir(tmp_path) == ["a.json"]
 
 

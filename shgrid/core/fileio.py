@@ -207,7 +207,8 @@ def out_of_space(path, code: int, size: int | None = None, written: int | None =
     if code == errno.ENOSPC:
         return OutOfSpaceError(path, "no space left on the device", f"{need}{' and ' if free_text else ''}{free_text}",
                                f"free space in {folder} (or write the file elsewhere)")
-    return OutOfSpaceError(path, "disk quota exceeded", f"{need}{f' ({free_text})' if free_text else ''}",
+    return OutOfSpaceError(path, "disk quota exceeded",
+                           f"{need}, more than the quota leaves{f', while {free_text}' if free_text else ''}",
                            "free space within your quota or have it raised")
 
 
