@@ -1,5 +1,6 @@
 """Shared fixtures and named tolerances for the shgrid suite."""
 
+import contextlib
 from pathlib import Path
 
 import numpy as np
@@ -224,23 +225,29 @@ ATOL_MITSUBA_E = 1e-5
 ROOT = Path(__file__).resolve().parent.parent  # the checkout under test
 
 
-@pytest.fixture
-def file_size_limit():
-    """``file_size_limit(nbytes)`` lowers this process's file-size limit (RLIMIT_FSIZE, ``ulimit -f``)
-    to ``nbytes``, ``file_size_limit(None)`` lifts it again, as the test's end does. Python ignores
-    SIGXFSZ, so a write past the limit fails with EFBIG, as on a full disk, instead of killing the
-    process: a real "no room" failure, without filling a disk."""
+@contextlib.contextmanager
+def file_size_limit(nbytes=None):
+    """Within the block, this process's file-size limit (RLIMIT_FSIZE, ``ulimit -f``) is ``nbytes``,
+    or what the block sets with the function it is given (``set_limit(nbytes)``, e.g. from a hook
+    at a chosen point of a bake); the limit is restored when the block ends, before pytest reports
+    anything (its output may be a file longer than the limit). Python ignores SIGXFSZ, so a write
+    past the limit fails with EFBIG, as on a full disk, instead of killing the process: a real "no
+    room" failure, without filling a disk."""
     import signal
 
     resource = pytest.importorskip("resource")
     assert signal.getsignal(signal.SIGXFSZ) == signal.SIG_IGN
     soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
 
-    def set_limit(nbytes):
-        resource.setrlimit(resource.RLIMIT_FSIZE, (soft if nbytes is None else nbytes, hard))
+    def set_limit(limit):
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, hard))
 
-    yield set_limit
-    set_limit(None)
+    if nbytes is not None:
+        set_limit(nbytes)
+    try:
+        yield set_limit
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
 
 
 def child_env(drop=(), **env):

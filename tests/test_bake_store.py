@@ -12,7 +12,7 @@ import pytest
 import shgrid.bake.runners as runners
 from shgrid import cli
 
-from conftest import SCENES, child_env
+from conftest import SCENES, child_env, file_size_limit
 
 FURNACE = str(SCENES / "furnace.toml")
 BAKE_ARGS = ["--face-size", "8", "--bounces", "4", "--brick", "4", "--reproducible"]
@@ -310,22 +310,22 @@ def test_a_brick_with_no_room_stops_the_bake_keeps_the_others_and_resumes(tmp_pa
 
 
 def test_a_manifest_with_no_room_drops_its_brick_and_keeps_the_old_manifest(tmp_path, small_reference, monkeypatch,
-                                                                            capsys, file_size_limit):
+                                                                            capsys):
     out = tmp_path / "v.exr"
     args = ["bake", FURNACE, "-o", str(out), *SMALL_BAKE, "--keep-checkpoint"]
     ckpt = tmp_path / "v.exr.checkpoint"
     real, before = runners.bounce_brick, {}
+    with file_size_limit() as set_limit:
+        def bounce_then_limit(*a, **k):
+            # Bounce bricks are smaller than the manifest: the first one is written, its manifest cannot be.
+            if not before:
+                before["manifest"] = (ckpt / "manifest.json").read_bytes()
+                set_limit(len(before["manifest"]))
+            return real(*a, **k)
 
-    def bounce_then_limit(*a, **k):
-        # Bounce bricks are smaller than the manifest: the first one is written, its manifest cannot be.
-        if not before:
-            before["manifest"] = (ckpt / "manifest.json").read_bytes()
-            file_size_limit(len(before["manifest"]))
-        return real(*a, **k)
-
-    monkeypatch.setattr(runners, "bounce_brick", bounce_then_limit)
-    assert cli.main(args) == 2
-    file_size_limit(None)
+        monkeypatch.setattr(runners, "bounce_brick", bounce_then_limit)
+        code = cli.main(args)
+    assert code == 2
     line = one_error_line(capsys.readouterr().err)
     assert line.startswith(f"{ckpt / 'manifest.json'}: file too large for this process's file-size limit: it needs "
                            "about "), line
@@ -340,21 +340,21 @@ def test_a_manifest_with_no_room_drops_its_brick_and_keeps_the_old_manifest(tmp_
 
 
 def test_a_volume_with_no_room_keeps_every_brick_and_resume_only_writes_it(tmp_path, small_reference, monkeypatch,
-                                                                         capsys, file_size_limit):
+                                                                         capsys):
     from shgrid.volume import fileformat
 
     out = tmp_path / "v.exr"
     args = ["bake", FURNACE, "-o", str(out), *SMALL_BAKE]
     ckpt = tmp_path / "v.exr.checkpoint"
     real = fileformat.write_volume
+    with file_size_limit() as set_limit:
+        def limited(*a, **k):  # the OpenEXR library writes it, and fails its own way ("File too large.")
+            set_limit(4096)
+            return real(*a, **k)
 
-    def limited(*a, **k):  # the OpenEXR library writes it, and fails its own way ("File too large.")
-        file_size_limit(4096)
-        return real(*a, **k)
-
-    monkeypatch.setattr(fileformat, "write_volume", limited)
-    assert cli.main(args) == 2
-    file_size_limit(None)
+        monkeypatch.setattr(fileformat, "write_volume", limited)
+        code = cli.main(args)
+    assert code == 2
     line = one_error_line(capsys.readouterr().err)
     assert re.fullmatch(rf"{re.escape(str(out))}: file too large for this process's file-size limit: it needs about "
                         r"[\d,]+ bytes \(.*\) and the limit \(ulimit -f\) is 4,096 bytes \(4\.0 KiB\); raise the limit "

@@ -42,7 +42,7 @@ from shgrid.core.errors import ShgridError
 from shgrid.scene import FRAME_LINE, load_scene
 from shgrid.volume.volume import ProbeVolume
 
-from conftest import DATA, SCENES, child_env, mutated_bytes
+from conftest import DATA, SCENES, child_env, file_size_limit, mutated_bytes
 
 # Where readers trust the file (attributes, sizes, offsets of an EXR or npz header) and how much
 # one mutation overwrites.
@@ -829,8 +829,7 @@ def test_an_output_on_a_full_disk_is_one_line_and_leaves_nothing(name, tmp_path,
     assert _snapshot(tmp_path) == before, "files were added, removed or changed"
 
 
-def test_a_query_past_the_file_size_limit_is_one_line_and_keeps_the_previous_output(tmp_path, base, capfd,
-                                                                                   file_size_limit):
+def test_a_query_past_the_file_size_limit_is_one_line_and_keeps_the_previous_output(tmp_path, base, capfd):
     rng = np.random.default_rng(11)
     pts = np.concatenate([rng.uniform(0, 1, (4000, 3)), rng.normal(size=(4000, 3))], axis=1)
     np.save(tmp_path / "pts.npy", pts)
@@ -839,9 +838,8 @@ def test_a_query_past_the_file_size_limit_is_one_line_and_keeps_the_previous_out
     assert cli.main(argv) == 0  # also builds the query kernel: nothing but the output is written below
     previous = out.read_bytes()
     capfd.readouterr()
-    file_size_limit(16384)
-    code = cli.main(argv)
-    file_size_limit(None)
+    with file_size_limit(16384):
+        code = cli.main(argv)
     captured = capfd.readouterr()
     assert_refused(code, captured.out, captured.err,
                    rf"^shgrid: error: {re.escape(str(out))}: file too large for this process's file-size limit: it "

@@ -12,6 +12,8 @@ import pytest
 from shgrid.core import fileio
 from shgrid.core.errors import OutOfSpaceError, ShgridError
 
+from conftest import file_size_limit
+
 
 def record_fsyncs(monkeypatch):
     """Log every fsync (what the descriptor is: a folder, or a file's inode) and replace, in order."""
@@ -119,14 +121,12 @@ def write_through_the_path(tmp):  # a library given the path (np.savetxt opens a
 
 
 @pytest.mark.parametrize("write", [write_with_numpy, write_with_python, write_through_the_path])
-def test_a_write_past_the_file_size_limit_is_one_line_naming_the_file_and_its_bytes(write, tmp_path,
-                                                                                    file_size_limit):
+def test_a_write_past_the_file_size_limit_is_one_line_naming_the_file_and_its_bytes(write, tmp_path):
     out = tmp_path / "a.npy"
     out.write_bytes(b"old")
-    file_size_limit(50_000)
-    with pytest.raises(OutOfSpaceError) as err, fileio.atomic_output(out, size=160_128) as tmp:
-        write(tmp)
-    file_size_limit(None)
+    with file_size_limit(50_000), pytest.raises(OutOfSpaceError) as err:
+        with fileio.atomic_output(out, size=160_128) as tmp:
+            write(tmp)
     msg = str(err.value)
     assert msg == (f"{out}: file too large for this process's file-size limit: it needs about 160,128 bytes "
                    "(156.4 KiB) and the limit (ulimit -f) is 50,000 bytes (48.8 KiB); raise the limit "
@@ -134,17 +134,16 @@ def test_a_write_past_the_file_size_limit_is_one_line_naming_the_file_and_its_by
     assert out.read_bytes() == b"old" and os.listdir(tmp_path) == ["a.npy"]  # the temporary is gone
 
 
-def test_without_a_size_the_line_gives_the_bytes_written(tmp_path, file_size_limit):
+def test_without_a_size_the_line_gives_the_bytes_written(tmp_path):
     out = tmp_path / "a.npy"
-    file_size_limit(10_000)
-    with pytest.raises(OutOfSpaceError, match=r"a\.npy: file too large .*: it needs more than the 10,000 bytes "
+    with file_size_limit(10_000), pytest.raises(OutOfSpaceError, match=r"a\.npy: file too large .*: it needs more than the 10,000 bytes "
                                               r"\(9\.8 KiB\) written when the write failed and the limit"):
         with fileio.atomic_output(out) as tmp:
             write_with_python(tmp)
     assert os.listdir(tmp_path) == []
 
 
-def test_a_library_that_swallows_the_error_leaves_no_file_cut_at_the_limit(tmp_path, file_size_limit):
+def test_a_library_that_swallows_the_error_leaves_no_file_cut_at_the_limit(tmp_path):
     # VTK logs a failed write and returns: the temporary ends at the limit, and is refused.
     out = tmp_path / "a.vtk"
 
@@ -154,9 +153,9 @@ def test_a_library_that_swallows_the_error_leaves_no_file_cut_at_the_limit(tmp_p
         except OSError:
             pass
 
-    file_size_limit(8192)
-    with pytest.raises(OutOfSpaceError, match=r"a\.vtk: file too large"), fileio.atomic_output(out) as tmp:
-        careless(tmp)
+    with file_size_limit(8192), pytest.raises(OutOfSpaceError, match=r"a\.vtk: file too large"):
+        with fileio.atomic_output(out) as tmp:
+            careless(tmp)
     assert os.listdir(tmp_path) == []
 
 
@@ -193,7 +192,7 @@ def test_a_full_disk_or_quota_is_one_line_with_the_free_space(code, text, tmp_pa
     assert out.read_bytes() == b"old" and os.listdir(tmp_path) == ["a.json"]
 
 
-def test_no_room_is_found_in_the_errno_the_message_or_the_temporary(tmp_path, file_size_limit):
+def test_no_room_is_found_in_the_errno_the_message_or_the_temporary(tmp_path):
     assert fileio.no_room_errno(OSError(errno.ENOSPC, "x")) == errno.ENOSPC
     # A library's message ending in the system's text, wrapped in another exception.
     try:
@@ -207,5 +206,6 @@ def test_no_room_is_found_in_the_errno_the_message_or_the_temporary(tmp_path, fi
     tmp = tmp_path / "t"
     tmp.write_bytes(b"12345678")
     assert fileio.no_room_errno(OSError("100 requested and 8 written"), tmp) is None  # the disk takes a byte
-    file_size_limit(8)
-    assert fileio.no_room_errno(OSError("100 requested and 8 written"), tmp) == errno.EFBIG
+    with file_size_limit(8):
+        found = fileio.no_room_errno(OSError("100 requested and 8 written"), tmp)
+    assert found == errno.EFBIG

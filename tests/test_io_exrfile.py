@@ -13,6 +13,8 @@ import pytest
 from shgrid.io import exr, exrfile
 from shgrid.core.errors import OutOfSpaceError, ShgridError, ShgridWarning
 
+from conftest import file_size_limit
+
 DATA = Path(__file__).parent / "data"
 OPENEXR_IMAGES = DATA / "openexr-images"
 DAMAGED = sorted((OPENEXR_IMAGES / "damaged").iterdir())
@@ -294,16 +296,14 @@ def test_write_shape_errors(tmp_path, writer, shape, match):
     assert os.listdir(tmp_path) == []
 
 
-def test_a_file_size_limit_is_one_line_naming_the_exr_and_its_bytes(tmp_path, file_size_limit):
+def test_a_file_size_limit_is_one_line_naming_the_exr_and_its_bytes(tmp_path):
     # The library fails its own way (RuntimeError "... File too large."), translated into the one line.
     path = tmp_path / "big.exr"
     image = _rng(5).uniform(size=(64, 64, 3)).astype(np.float32)
     exr.write_rgb(path, image)
     before = path.read_bytes()
-    file_size_limit(4096)
-    with pytest.raises(OutOfSpaceError) as err:
+    with file_size_limit(4096), pytest.raises(OutOfSpaceError) as err:
         exr.write_rgb(path, image)
-    file_size_limit(None)
     _assert_one_line(err, path)
     # 64 x 64 x 3 float32 planes (49,152 bytes), with the header and offset table counted.
     assert re.search(r": file too large for this process's file-size limit: it needs about 53,760 bytes \(52\.5 KiB\) "

@@ -11,7 +11,7 @@ from shgrid import cli, load_scene
 from shgrid.core.errors import ShgridError
 from shgrid.volume import ProbeVolume, QueryOptions, shade_mesh
 
-from conftest import DATA, make_level_module, random_volume
+from conftest import DATA, file_size_limit, make_level_module, random_volume
 
 TRUCK = DATA / "gltf-samples" / "CesiumMilkTruck" / "CesiumMilkTruck.gltf"
 BOX_COLORS = DATA / "gltf-samples" / "BoxVertexColors" / "BoxVertexColors.gltf"
@@ -248,7 +248,7 @@ def test_gltf_shade_refuses_a_file_without_triangles(tmp_path, capfd):
 
 
 @pytest.mark.parametrize("suffix", [".vtp", ".ply"])
-def test_a_shaded_mesh_past_the_file_size_limit_is_one_line(suffix, tmp_path, capsys, file_size_limit):
+def test_a_shaded_mesh_past_the_file_size_limit_is_one_line(suffix, tmp_path, capsys):
     # VTK's own XML writer crashed the process (SIGSEGV) when its write failed; .vtp is now written
     # by Python, with the bytes mesh.save gives.
     import os
@@ -267,9 +267,8 @@ def test_a_shaded_mesh_past_the_file_size_limit_is_one_line(suffix, tmp_path, ca
         (tmp_path / "again.vtp").unlink()
     previous = out.read_bytes()
     capsys.readouterr()
-    file_size_limit(8192)
-    code = cli.main(["shade", str(tmp_path / "v.exr"), str(tmp_path / "s.stl"), "-o", str(out), "--force"])
-    file_size_limit(None)
+    with file_size_limit(8192):
+        code = cli.main(["shade", str(tmp_path / "v.exr"), str(tmp_path / "s.stl"), "-o", str(out), "--force"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "\n" not in err, err
     assert err.startswith(f"shgrid: error: {out}: file too large for this process's file-size limit: it needs about "), err
