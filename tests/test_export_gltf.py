@@ -428,7 +428,8 @@ def test_failed_write_keeps_the_old_file(rng, tmp_path, monkeypatch):
             raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(gltf, "open", lambda path, mode: FullDisk(path, "wb"), raising=False)
-    with pytest.raises(ShgridError, match="ibl.gltf: cannot write .No space left on device."):
+    with pytest.raises(ShgridError, match=r"ibl\.gltf: no space left on the device: it needs more than the [\d,]+ "
+                                          r"bytes .* written when the write failed and [\d,]+ bytes .* are free"):
         export(vol, "gltf", out, probe=(1, 1, 1))
     assert out.read_bytes() == before and os.listdir(tmp_path) == ["ibl.gltf"]
 

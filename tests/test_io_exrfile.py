@@ -242,8 +242,8 @@ def test_atomic_write_keeps_previous_file(tmp_path, monkeypatch):
             raise RuntimeError("No space left on device")
 
     monkeypatch.setattr(exrfile.OpenEXR, "File", FailingFile)
-    with pytest.raises(
-        ShgridError, match=r"out\.exr: cannot write OpenEXR file \(No space left on device\); check that the folder"
+    with pytest.raises(  # the library's message ends in the system's: the one line of a full disk
+        ShgridError, match=r"out\.exr: no space left on the device: it needs about [\d,]+ bytes .* are free on its "
     ):
         exr.write_latlong(path, np.zeros((4, 8, 3)))
     assert path.read_bytes() == before
