@@ -27,7 +27,9 @@
  * Outputs per texel (B, 6 S^2, 3): total, indirect; per ray (B, 6 S^2 K^2): hit t, hit code
  * (triangle >= 0 front face, -1 miss, -2 - triangle back face), and for front hits a mask of the
  * 8 probes of the bake grid's cell around the hit (moved normal_offset along its normal) that see
- * it (bit = corner dx + 2 dy + 4 dz), traced once here and used by every bounce.
+ * it (bit = corner dx + 2 dy + 4 dz), traced once here and used by every bounce. With relocated,
+ * the probes stand at their moved positions: probe_offsets (N, 3) of the whole grid
+ * (shgrid/bake/relocate.py), as probes (B, 3) of the brick already do.
  *
  * Materials (MATERIALS=1, kernels/material.h): albedo and emission are evaluated at each hit
  * point (textures, vertex colours); alpha holes are skipped by every ray; a double-sided
@@ -59,6 +61,7 @@ __kernel void capture(__global const float *restrict nodes, __global const float
                       const float eps, const uint seed,
                       const float lx, const float ly, const float lz, const float hx, const float hy, const float hz,
                       const int gnx, const int gny, const int gnz, const float normal_offset,
+                      __global const float *restrict probe_offsets, const int relocated,
                       __global float *restrict out_total, __global float *restrict out_indirect,
                       __global float *restrict out_t, __global int *restrict out_code,
                       __global uchar *restrict out_mask
@@ -125,7 +128,7 @@ __kernel void capture(__global const float *restrict nodes, __global const float
                     volume_locate(grid, sp.x, sp.y, sp.z, &cell);
                     uint mask = 0;
                     for (int corner = 0; corner < 8; ++corner) {
-                        const float3 q = volume_probe_position(grid, cell.idx[corner]) - so;
+                        const float3 q = volume_probe_moved(grid, probe_offsets, relocated, cell.idx[corner]) - so;
                         const float len = SQRTF(dot3(q, q));
                         if (len <= 0.0f || !bvh_occluded(nodes, blocks, so.x, so.y, so.z, q.x, q.y, q.z,
                                                          0.0f, 1.0f - eps / len BVH_ALPHA_ARGS))

@@ -76,6 +76,16 @@ inline float3 volume_probe_position(const volume_grid g, int idx)
                     g.nz > 1 ? g.lz + (g.hz - g.lz) * k / (g.nz - 1) : 0.5f * (g.lz + g.hz));
 }
 
+/* Where probe `idx` stands: its grid position, moved by its relocation offset when `relocated`
+ * (offsets: (nprobes, 3) metres, the volume's relocation layer; not read otherwise). */
+inline float3 volume_probe_moved(const volume_grid g, __global const float *restrict offsets, int relocated, int idx)
+{
+    float3 q = volume_probe_position(g, idx);
+    if (relocated)
+        q += (float3)(offsets[3 * idx], offsets[3 * idx + 1], offsets[3 * idx + 2]);
+    return q;
+}
+
 /* Blend the cell's probes with weights trilinear x validity (when use_validity) x extra[corner]
  * (leak control; NULL for none), renormalised. When no weight is left, the probe that `nearest`
  * names for the corner closest to p. Coefficients 0..7 of R, G, B in ar, ag, ab; (R8, G8, B8)

@@ -18,6 +18,7 @@ from ..core.octahedral import octahedral_texel
 from ..volume import record
 from ..volume.options import NORMAL_OFFSET_FRACTION
 from ..scene.bake_settings import BakeSettings
+from .relocate import relocate_probes
 
 CAPTURE_TEXELS = 16     # texels per work-item: neighbouring rays share BVH nodes in cache
 VISIBILITY_REACH = 1.5  # distances are clamped to this many cell diagonals (all a query looks at)
@@ -49,7 +50,10 @@ class BakeContext:
         Time spent building the BVH and uploading the scene.
     grid : shgrid.core.grid.Grid
     positions : ndarray, shape (N, 3), float64
-        Probe positions in the grid's flat order.
+        Probe positions in the grid's flat order: the grid's, moved by ``offsets``.
+    offsets : ndarray, shape (N, 3), float64, or None
+        Each probe's relocation offset (:mod:`shgrid.bake.relocate`; None with ``relocate`` off).
+    relocate_seconds : float
     texels, rays_per_probe : int
         6 S² and 6 S² K².
     weights : ndarray
@@ -76,6 +80,11 @@ class BakeContext:
         self.bvh_seconds = time.perf_counter() - t0
         self.grid = g = scene.grid
         self.positions = g.positions().reshape(-1, 3)
+        t0 = time.perf_counter()
+        self.offsets = relocate_probes(scene, self.lighting.tracer, g, self.positions) if s.relocate else None
+        if self.offsets is not None:
+            self.positions = self.positions + self.offsets
+        self.relocate_seconds = time.perf_counter() - t0
         size, k = s.face_size, s.texel_samples
         self.texels = 6 * size * size
         self.rays_per_probe = self.texels * k * k
@@ -105,7 +114,7 @@ _CONTEXTS: dict = {}
 def bake_context(scene, s: BakeSettings) -> BakeContext:
     """The :class:`BakeContext` of ``scene`` and ``s``, built once per process (a few kept)."""
     key = (scene.content_hash or id(scene), s.face_size, s.texel_samples, s.light_samples, s.visibility_size,
-           scene.grid)
+           s.relocate, scene.grid)
     if key not in _CONTEXTS:
         if len(_CONTEXTS) > 2:
             _CONTEXTS.clear()

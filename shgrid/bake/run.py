@@ -2,6 +2,9 @@
 
 The data's way:
 
+0. **Relocation** (``relocate.py``), with ``relocate`` on: probes inside geometry or against a
+   surface are moved within their cell to where they see the fewest back faces; every later
+   step works at the moved positions, and the offsets become the volume's ``relocation`` layer.
 1. **Capture** (``capture.py``, ``kernels/capture.cl``), once, in bricks of probes: every probe
    sees the sky, emitters and the direct light reflected at its hits; the texel maps are projected
    onto SH at once and each ray's hit is kept for the bounces.
@@ -50,6 +53,7 @@ class BakeReport:
 
     probes: int = 0
     invalid_probes: int = 0
+    relocated_probes: int = 0       # probes moved off their grid point before the capture (relocate.py)
     bounces: int = 0
     converged: bool = True
     changes: list = field(default_factory=list)
@@ -98,7 +102,8 @@ def bake(scene, settings: BakeSettings | None = None, options: RunOptions | None
     volume : ProbeVolume
         Total radiance per probe (coefficients (nz, ny, nx, 9, 3)), validity (0 where the
         back-face fraction exceeds the threshold), the ``indirect`` layer (light reflected by
-        surfaces only), the ``visibility`` layer (distance maps) and metadata (settings, scene
+        surfaces only), the ``visibility`` layer (distance maps), the ``relocation`` layer (each
+        probe's offset from its grid point; with ``relocate`` on) and metadata (settings, scene
         name and content hash, timings, bounces).
     report : BakeReport
 
@@ -141,6 +146,9 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
     wanted = wanted_probes(scene.grid, run.save_cubemaps, run.cubemap_probes)
     report = BakeReport(probes=count)
     report.seconds["bvh"] = ctx.bvh_seconds
+    report.seconds["relocate"] = ctx.relocate_seconds
+    relocation = None if ctx.offsets is None else ctx.offsets.reshape(scene.grid.shape + (3,))
+    report.relocated_probes = 0 if ctx.offsets is None else int((ctx.offsets != 0).any(axis=1).sum())
     if run.dask:
         if temporary:
             os.rmdir(store_dir)
@@ -179,7 +187,8 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
 
         def volume(coeffs, ind, meta=None):
             return ProbeVolume(coeffs.reshape(shape + (9, 3)), lo, hi, validity.reshape(shape),
-                               indirect=ind.reshape(shape + (9, 3)), meta=meta, visibility=vis)
+                               indirect=ind.reshape(shape + (9, 3)), meta=meta, visibility=vis,
+                               relocation=relocation)
 
         total = const_total + deltas
         indirect = const_ind if direct else np.zeros_like(const_ind)
@@ -219,6 +228,7 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
         "converged": report.converged,
         "last_change": report.changes[-1] if report.changes else 0.0,
         "invalid_probes": report.invalid_probes,
+        "relocated_probes": report.relocated_probes,
         "rays": report.rays,
         "traced_rays": report.traced_rays,
     }

@@ -36,7 +36,7 @@ def _bake_locked(args, scene_path, output, checkpoint) -> None:
     probes = [tuple(p) for p in args.probe] if args.probe else None
     settings = BakeSettings.from_table(scene.bake, where=scene_path).with_overrides(
         {key: getattr(args, key) for key in ("face_size", "bounces", "texel_samples", "light_samples", "seed",
-                                             "backface_threshold")}, cli=True)
+                                             "backface_threshold", "relocate")}, cli=True)
     options = RunOptions(brick_probes=args.brick, save_cubemaps=args.save_cubemaps, cubemap_probes=probes,
                          progress=True, checkpoint=None if args.dask else checkpoint, resume=args.resume,
                          keep_checkpoint=args.keep_checkpoint, dask=args.dask, reproducible=args.reproducible)
@@ -62,7 +62,8 @@ def _bake_locked(args, scene_path, output, checkpoint) -> None:
     volume.save(output, half=args.half)
     secs = report.seconds
     conv = "" if report.converged else f" (not converged: last change {report.changes[-1]:.2%})"
-    print(f"{output}: {report.probes} probes, {report.invalid_probes} invalid, {report.bounces} bounce(s)"
+    print(f"{output}: {report.probes} probes, {report.invalid_probes} invalid, "
+          f"{report.relocated_probes} relocated, {report.bounces} bounce(s)"
           f"{conv}; {secs['total']:.1f} s ({report.probes / max(secs['total'], 1e-9):.0f} probes/s, "
           f"{report.traced_rays / max(secs['capture'], 1e-9) / 1e6:.1f} M rays/s in the capture)")
 
@@ -115,6 +116,9 @@ def add_bake(sub) -> None:
     bk.add_argument("--seed", type=int, metavar="N", help=f"seed of every random choice (default {d.seed})")
     bk.add_argument("--backface-threshold", type=float, metavar="F",
                     help=f"probes seeing more back faces than this fraction are invalid (default {d.backface_threshold})")
+    bk.add_argument("--no-relocate", dest="relocate", action="store_const", const=False, default=None,
+                    help="leave every probe on its grid point (default: probes inside geometry or against a "
+                         "surface are moved within their cell; [bake] relocate)")
     bk.add_argument("--brick", type=int, metavar="P", help="probes per brick (default: by memory)")
     bk.add_argument("--save-cubemaps", metavar="DIR", help="write probes' radiance cube maps (OpenEXR) here")
     bk.add_argument("--probe", type=int, nargs=3, action="append", metavar=("I", "J", "K"),

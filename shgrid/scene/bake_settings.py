@@ -69,6 +69,12 @@ def _backface_threshold(value, fail) -> float:
     return v
 
 
+def _boolean(value, fail) -> bool:
+    if not isinstance(value, bool):
+        fail(f"must be true or false, got {type_name(value)} {show(value)}")
+    return value
+
+
 def _tolerance(value, fail) -> float:
     v = _number(value, fail, "a positive fraction")
     if not v > 0:
@@ -86,6 +92,7 @@ _PARSERS = {
     "tolerance": _tolerance,
     "max_bounces": lambda v, fail: _integer(v, fail, 1),
     "visibility_size": lambda v, fail: _integer(v, fail, 0, MAX_VISIBILITY_SIZE),
+    "relocate": _boolean,
 }
 
 
@@ -133,6 +140,10 @@ class BakeSettings:
         ``"auto"`` stops here at the latest.
     visibility_size : int
         O: O x O octahedral distance map per probe (0 = none); not a ``[bake]`` key.
+    relocate : bool
+        Move probes inside geometry or too close to a surface, within their cell, to where they
+        see the fewest back faces, before the capture (:mod:`shgrid.bake.relocate`; the volume's
+        ``relocation`` layer holds the offsets).
     """
 
     face_size: int = 32
@@ -144,10 +155,11 @@ class BakeSettings:
     tolerance: float = 1e-3
     max_bounces: int = 64
     visibility_size: int = VISIBILITY_SIZE
+    relocate: bool = True
 
     # The keys a scene's [bake] table may hold, in the order the docs and summaries list them.
     TABLE_KEYS: ClassVar[tuple] = ("face_size", "bounces", "texel_samples", "light_samples", "seed",
-                                   "backface_threshold", "tolerance", "max_bounces")
+                                   "backface_threshold", "tolerance", "max_bounces", "relocate")
 
     def __post_init__(self):
         values = _parse(dataclasses.asdict(self), lambda key: f"BakeSettings.{key}")

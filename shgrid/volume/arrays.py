@@ -3,8 +3,9 @@
 Layers (CONVENTIONS §6): ``total`` — the coefficients, what each probe sees (nz, ny, nx, 9, 3);
 ``indirect`` — only light reflected by surfaces, same shape; ``visibility`` — per probe an O × O
 octahedral map (:func:`shgrid.core.octahedral.octahedral_texel`) of the mean and mean-square
-distance to the geometry it sees (nz, ny, nx, O·O, 2). ``validity`` (nz, ny, nx) in [0, 1]
-weighs every probe.
+distance to the geometry it sees (nz, ny, nx, O·O, 2); ``relocation`` — per probe the offset in
+metres from its grid position to where the bake placed it (nz, ny, nx, 3), each component at most
+half the spacing of its axis. ``validity`` (nz, ny, nx) in [0, 1] weighs every probe.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from ..core.grid import Grid
 TOTAL = "total"
 INDIRECT = "indirect"
 VISIBILITY = "visibility"
+RELOCATION = "relocation"
 LAYERS = (TOTAL, INDIRECT)  # the coefficient layers a query or an export can read
 
 
@@ -54,6 +56,24 @@ def check_visibility(visibility, shape) -> np.ndarray:
     if not np.isfinite(v).all() or (v < 0).any():
         raise ShgridError("visibility distances must be finite and non-negative")
     return v.copy()
+
+
+def check_relocation(relocation, grid: Grid) -> np.ndarray:
+    """Relocation offsets (nz, ny, nx, 3) float32 for ``grid``: finite, within half a spacing per axis."""
+    r = np.asarray(relocation, dtype=np.float32)
+    if r.shape != grid.shape + (3,):
+        raise ShgridError(f"relocation has shape {r.shape}, expected {grid.shape + (3,)} (an offset in metres "
+                          "per probe)")
+    if not np.isfinite(r).all():
+        raise ShgridError("relocation offsets must be finite")
+    half = 0.5 * np.asarray(grid.spacing, np.float64) * (1 + 1e-6)
+    far = np.abs(r.astype(np.float64)) > half
+    if far.any():
+        i = int(np.argmax(far.any(axis=-1).reshape(-1)))
+        raise ShgridError(f"relocation offset of probe {i} ({', '.join(f'{v:g}' for v in r.reshape(-1, 3)[i])} m) "
+                          f"leaves its cell: each component must be at most half the spacing "
+                          f"({', '.join(f'{v:g}' for v in half)} m)")
+    return r.copy()
 
 
 def nearest_valid(validity: np.ndarray, grid: Grid) -> np.ndarray:

@@ -3,10 +3,12 @@
 The image is nx wide and ny·nz tall (slice k is rows k·ny … k·ny + ny − 1, row j within it), with
 27 SH channels (``L00.R`` … ``L22.B``), ``validity.V``, optionally the same 27 under ``indirect.``
 and the ``visibility.`` maps (``m000``/``q000`` …: mean and mean-square distance per octahedral
-texel, float32 even in half files), and the header attributes ``shgrid_version``,
+texel, float32 even in half files), the ``relocation.`` offsets (``relocation.X``/``.Y``/``.Z``: metres
+from each probe's grid position to where it was baked, float32 even in half files), and the header attributes ``shgrid_version``,
 ``shgrid_dims``, ``shgrid_min``, ``shgrid_max``, ``shgrid_sh_order``, ``shgrid_basis``,
 ``shgrid_meta`` (JSON) and, with visibility, ``shgrid_visibility_size``. ``.npz`` holds the arrays
-``coeffs``, ``validity``, ``indirect``, ``visibility`` and the same header names.
+``coeffs``, ``validity``, ``indirect``, ``visibility``, ``relocation`` (nz, ny, nx, 3) and the same
+header names.
 
 :func:`write_volume` writes a volume atomically; :func:`read_volume` reads and checks one and
 returns its arrays (``ProbeVolume.save`` and ``ProbeVolume.load`` call them).
@@ -27,18 +29,20 @@ from ..core.errors import ShgridError
 from ..core.fileio import NPZ_ERRORS, atomic_output, load_array
 from ..core.grid import Grid
 from ..io import exr
-from .arrays import INDIRECT, VISIBILITY
+from .arrays import INDIRECT, RELOCATION, VISIBILITY
 
 VOLUME_VERSION = 1
 BASIS = "rh2001-real-nocs"
 VALIDITY_CHANNEL = "validity.V"
 SH_CHANNELS = tuple(f"{name.replace('-', 'm')}.{c}" for name in sh.SH_NAMES for c in "RGB")
 EXR_MAGIC = b"\x76\x2f\x31\x01"
+RELOCATION_CHANNELS = tuple(f"{RELOCATION}.{a}" for a in "XYZ")
 
 
 class VolumeArrays(NamedTuple):
     """What a volume file holds, checked: grid, coefficients (nz, ny, nx, 9, 3), validity (nz, ny, nx),
-    indirect (or None), metadata, visibility (nz, ny, nx, O·O, 2) (or None)."""
+    indirect (or None), metadata, visibility (nz, ny, nx, O·O, 2) (or None), relocation (nz, ny, nx, 3)
+    (or None)."""
 
     grid: Grid
     coeffs: np.ndarray
@@ -46,6 +50,7 @@ class VolumeArrays(NamedTuple):
     indirect: np.ndarray | None
     meta: dict
     visibility: np.ndarray | None
+    relocation: np.ndarray | None = None
 
 
 def header_values(grid: Grid, meta: dict) -> dict:
@@ -74,6 +79,8 @@ def write_volume(path, volume, half: bool = False) -> None:
                 arrays["indirect"] = volume.indirect
             if volume.visibility is not None:
                 arrays["visibility"] = volume.visibility
+            if volume.relocation is not None:
+                arrays["relocation"] = volume.relocation
             header = header_values(volume.grid, volume.meta)
             np.savez(f, **arrays, **{k: np.asarray(v) for k, v in header.items()})
     else:
@@ -98,6 +105,10 @@ def _write_exr(path, volume, half):
             channels[f"{VISIBILITY}.m{t:03d}"] = rows[:, :, t, 0]
             channels[f"{VISIBILITY}.q{t:03d}"] = rows[:, :, t, 1]
         header["shgrid_visibility_size"] = math.isqrt(texels)
+    if volume.relocation is not None:  # metres: float32 even in half files
+        rows = volume.relocation.reshape(nz * ny, nx, 3)
+        for a, name in enumerate(RELOCATION_CHANNELS):
+            channels[name] = rows[..., a]
     exr.write_channels(path, channels, header)
 
 
@@ -216,7 +227,15 @@ def _read_exr(path) -> VolumeArrays:
             raise ShgridError(f"{path}: visibility layer incomplete ({', '.join(missing[:3]) or 'size 0'} missing)")
         visibility = np.stack([channels[n].astype(np.float32) for n in names], axis=-1)
         visibility = visibility.reshape(nz, ny, nx, texels, 2)
-    return _checked(path, VolumeArrays(grid, coeffs, validity, indirect, meta, visibility))
+    relocation = None
+    present = [n for n in RELOCATION_CHANNELS if n in channels]
+    if present:
+        if len(present) < 3:
+            raise ShgridError(f"{path}: relocation layer incomplete "
+                              f"({', '.join(n for n in RELOCATION_CHANNELS if n not in channels)} missing)")
+        relocation = np.stack([channels[n].astype(np.float32) for n in RELOCATION_CHANNELS], axis=-1)
+        relocation = relocation.reshape(nz, ny, nx, 3)
+    return _checked(path, VolumeArrays(grid, coeffs, validity, indirect, meta, visibility, relocation))
 
 
 def _read_npz(path) -> VolumeArrays:
@@ -234,6 +253,7 @@ def _read_npz(path) -> VolumeArrays:
         validity = get("validity")
         indirect = get("indirect")
         visibility = get("visibility")
+        relocation = get("relocation")
     shape = grid.shape
     if coeffs is None or coeffs.shape != shape + (9, 3):
         raise ShgridError(f"{path}: coeffs have shape {None if coeffs is None else coeffs.shape}, "
@@ -243,12 +263,15 @@ def _read_npz(path) -> VolumeArrays:
                           f"dims {grid.dims} need {shape}")
     if indirect is not None and indirect.shape != shape + (9, 3):
         raise ShgridError(f"{path}: indirect has shape {indirect.shape}, need {shape + (9, 3)}")
-    return _checked(path, VolumeArrays(grid, coeffs, validity, indirect, meta, visibility))
+    if relocation is not None and relocation.shape != shape + (3,):
+        raise ShgridError(f"{path}: relocation has shape {relocation.shape}, need {shape + (3,)}")
+    return _checked(path, VolumeArrays(grid, coeffs, validity, indirect, meta, visibility, relocation))
 
 
 def _checked(path, arrays: VolumeArrays) -> VolumeArrays:
     for name, arr in (("coefficients", arrays.coeffs), ("validity", arrays.validity),
-                      ("indirect", arrays.indirect), ("visibility", arrays.visibility)):
+                      ("indirect", arrays.indirect), ("visibility", arrays.visibility),
+                      ("relocation", arrays.relocation)):
         if arr is not None and not np.isfinite(arr).all():
             bad = int(np.count_nonzero(~np.isfinite(arr)))
             raise ShgridError(f"{path}: {bad} non-finite {name} value(s); the file is damaged, bake it again")

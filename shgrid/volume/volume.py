@@ -17,7 +17,7 @@ import numpy as np
 from ..core.errors import ShgridError
 from ..core.grid import Grid
 from . import fileformat
-from .arrays import INDIRECT, TOTAL, check_coeffs, check_validity, check_visibility, nearest_valid
+from .arrays import INDIRECT, TOTAL, check_coeffs, check_relocation, check_validity, check_visibility, nearest_valid
 from .info import INFO_DIRECTIONS, volume_info
 from .options import DIRECT_SAMPLES, WINDOW_WIDTH, QueryOptions, default_normal_offset
 from .query import query_volume
@@ -54,7 +54,8 @@ class ProbeVolume:
     array([[3.1416, 3.1416, 3.1416]], dtype=float32)
     """
 
-    def __init__(self, coeffs, bounds_min, bounds_max, validity=None, indirect=None, meta=None, visibility=None):
+    def __init__(self, coeffs, bounds_min, bounds_max, validity=None, indirect=None, meta=None, visibility=None,
+                 relocation=None):
         self.coeffs = check_coeffs(coeffs).copy()
         nz, ny, nx = self.coeffs.shape[:3]
         self.grid = Grid(tuple(np.asarray(bounds_min, float).reshape(-1)),
@@ -66,13 +67,14 @@ class ProbeVolume:
                 f"indirect coefficients have shape {self.indirect.shape}, expected {self.coeffs.shape}"
             )
         self.visibility = None if visibility is None else check_visibility(visibility, (nz, ny, nx))
+        self.relocation = None if relocation is None else check_relocation(relocation, self.grid)
         self.meta = dict(meta or {})
         try:
             json.dumps(self.meta)
         except (TypeError, ValueError) as e:
             raise ShgridError(f"volume metadata must be JSON-serialisable ({e})") from None
         # The arrays are read-only: queries cache derived data (kernel layout, nearest valid probe).
-        for arr in (self.coeffs, self.validity, self.indirect, self.visibility):
+        for arr in (self.coeffs, self.validity, self.indirect, self.visibility, self.relocation):
             if arr is not None:
                 arr.setflags(write=False)
         self._nearest = None
@@ -81,7 +83,8 @@ class ProbeVolume:
     # --- construction and layers ----------------------------------------------------------
 
     @classmethod
-    def from_probes(cls, grid: Grid, coeffs, validity=None, indirect=None, meta=None, visibility=None) -> "ProbeVolume":
+    def from_probes(cls, grid: Grid, coeffs, validity=None, indirect=None, meta=None, visibility=None,
+                    relocation=None) -> "ProbeVolume":
         """A volume from per-probe coefficients (N, 9, 3) in flat probe order i + nx·(j + ny·k)."""
         c = np.asarray(coeffs)
         if c.shape != (grid.count, 9, 3):
@@ -93,7 +96,8 @@ class ProbeVolume:
         v = None if validity is None else np.asarray(validity).reshape(shape)
         ind = None if indirect is None else np.asarray(indirect).reshape(shape + (9, 3))
         vis = None if visibility is None else np.asarray(visibility).reshape(shape + np.shape(visibility)[-2:])
-        return cls(c.reshape(shape + (9, 3)), grid.bounds_min, grid.bounds_max, v, ind, meta, vis)
+        rel = None if relocation is None else np.asarray(relocation).reshape(shape + (3,))
+        return cls(c.reshape(shape + (9, 3)), grid.bounds_min, grid.bounds_max, v, ind, meta, vis, rel)
 
     @property
     def dims(self) -> tuple:
@@ -105,6 +109,19 @@ class ProbeVolume:
         if self._nearest is None:
             self._nearest = nearest_valid(self.validity, self.grid)
         return self._nearest
+
+    def probe_positions(self) -> np.ndarray:
+        """(nprobes, 3) float64: where each probe stands, flat order: its grid position, moved by
+        the ``relocation`` layer when there is one."""
+        p = self.grid.positions().reshape(-1, 3)
+        return p if self.relocation is None else p + self.relocation.reshape(-1, 3)
+
+    @property
+    def relocated(self) -> np.ndarray:
+        """(nprobes,) bool: probes the bake moved off their grid point."""
+        if self.relocation is None:
+            return np.zeros(self.grid.count, bool)
+        return (self.relocation.reshape(-1, 3) != 0).any(axis=1)
 
     def layer(self, name: str = TOTAL) -> np.ndarray:
         """Coefficients of a layer: ``total`` (what probes see) or ``indirect``."""
@@ -210,6 +227,7 @@ class ProbeVolume:
         """Read a volume from ``.exr`` or ``.npz``; damaged or inconsistent files are refused in one line."""
         a = fileformat.read_volume(path)
         try:
-            return cls(a.coeffs, a.grid.bounds_min, a.grid.bounds_max, a.validity, a.indirect, a.meta, a.visibility)
+            return cls(a.coeffs, a.grid.bounds_min, a.grid.bounds_max, a.validity, a.indirect, a.meta, a.visibility,
+                       a.relocation)
         except ShgridError as e:
             raise ShgridError(f"{path}: {e}") from None
