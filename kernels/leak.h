@@ -9,6 +9,9 @@
  * only biased open-space points (Cornell box vs Mitsuba, median error 9.4 % with it, 7.3 %
  * without; validation/score.py), and the two_rooms leak came out lower without it as well.
  *
+ * Relocated probes (the volume's relocation layer, shgrid/bake/relocate.py) keep their grid
+ * point's trilinear weight; the leak tests measure from where they were captured.
+ *
  * Octahedral map (shgrid.volume.octahedral_texel): (x, z) / (|x| + |y| + |z|), the lower
  * hemisphere folded over the diagonals; texel r * O + c, column from x, row from z.
  */
@@ -39,15 +42,18 @@ inline int oct_texel(float x, float y, float z, int size)
     return r * size + c;
 }
 
-/* Chebyshev and back-face weights of the cell's corners for the point p with unit normal n. */
+/* Chebyshev weights of the cell's corners for the point p with unit normal n, measured from where
+ * each probe stands (volume_probe_moved: its grid point plus its relocation offset when relocated):
+ * the distance maps were captured there. */
 inline void visibility_weights(__global const float *restrict visibility, const int vis_size,
+                               __global const float *restrict offsets, const int relocated,
                                const volume_grid g, const volume_cell *cell,
                                float px, float py, float pz, float nx, float ny, float nz, float *extra)
 {
     #pragma unroll
     for (int corner = 0; corner < 8; ++corner) {
         const int idx = cell->idx[corner];
-        const float3 q = volume_probe_position(g, idx);
+        const float3 q = volume_probe_moved(g, offsets, relocated, idx);
         const float vx = px - q.x, vy = py - q.y, vz = pz - q.z;
         const float d = SQRTF(vx * vx + vy * vy + vz * vz);
         float w = 1.0f;

@@ -6,7 +6,9 @@
  * is kernels/query_scene.cl.
  *
  * records: (nprobes, VOLUME_RECORD) (shgrid/volume/record.py); nearest: (nprobes,); visibility:
- * (nprobes, O*O, 2) (unused unless leak_mode is visibility); positions, normals: (N, 3) (normals
+ * (nprobes, O*O, 2) (unused unless leak_mode is visibility); probe_offsets: (nprobes, 3), the
+ * relocation layer (read only when relocated; trilinear weights stay the grid's, the visibility
+ * test measures from the moved probes); positions, normals: (N, 3) (normals
  * normalised here); out: (N, 3);
  * outside: 2 counters, points outside the box and points with a bad position or normal (the host
  * then finds and names them). Host side: shgrid/volume/query.py (QueryArgs names these arguments);
@@ -21,6 +23,7 @@
 __kernel void query(__global const float *restrict records,
                     __global const int *restrict nearest,
                     __global const float *restrict visibility, const int vis_size, const int leak_mode,
+                    __global const float *restrict probe_offsets, const int relocated,
                     __global const float *restrict positions,
                     __global const float *restrict normals,
                     __global float *restrict out,
@@ -54,7 +57,7 @@ __kernel void query(__global const float *restrict records,
         float extra[8];
         const int use_extra = leak_mode == LEAK_VISIBILITY;
         if (use_extra)
-            visibility_weights(visibility, vis_size, g, &cell, pt[0], pt[1], pt[2], u[0], u[1], u[2], extra);
+            visibility_weights(visibility, vis_size, probe_offsets, relocated, g, &cell, pt[0], pt[1], pt[2], u[0], u[1], u[2], extra);
         float8 ar, ag, ab;
         float4 a8;
         volume_blend_cell(records, nearest, g, &cell, use_extra ? extra : 0, leak_mode != LEAK_NONE,

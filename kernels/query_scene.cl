@@ -1,5 +1,6 @@
 /* Volume queries that trace the scene: leak "trace" (the segment from the point to each of its
- * 8 probes is tested against the geometry and blocked probes are left out: exact visibility)
+ * 8 probes, where they stand: moved by the relocation layer when relocated, is tested against the
+ * geometry and blocked probes are left out: exact visibility)
  * and exact direct light (lights, emitters and sky at the point itself with shadow rays,
  * kernels/direct.h, plus the volume's indirect layer, which holds only light reflected by
  * surfaces). Arguments as kernels/query.cl, then the scene (kernels/direct.h) and:
@@ -13,6 +14,7 @@
 __kernel void query_scene(__global const float *restrict records,
                           __global const int *restrict nearest,
                           __global const float *restrict visibility, const int vis_size, const int leak_mode,
+                          __global const float *restrict probe_offsets, const int relocated,
                           __global const float *restrict positions,
                           __global const float *restrict normals,
                           __global float *restrict out,
@@ -45,13 +47,13 @@ __kernel void query_scene(__global const float *restrict records,
     float extra[8];
     int use_extra = 0;
     if (leak_mode == LEAK_VISIBILITY) {
-        visibility_weights(visibility, vis_size, g, &cell, px, py, pz, ux, uy, uz, extra);
+        visibility_weights(visibility, vis_size, probe_offsets, relocated, g, &cell, px, py, pz, ux, uy, uz, extra);
         use_extra = 1;
     } else if (leak_mode == LEAK_TRACE) {
         /* From just above the surface to the probe: a probe behind geometry is left out. */
         const float ox = sx + eps * ux, oy = sy + eps * uy, oz = sz + eps * uz;
         for (int corner = 0; corner < 8; ++corner) {
-            const float3 q = volume_probe_position(g, cell.idx[corner]);
+            const float3 q = volume_probe_moved(g, probe_offsets, relocated, cell.idx[corner]);
             const float dx = q.x - ox, dy = q.y - oy, dz = q.z - oz;
             const float len = SQRTF(dx * dx + dy * dy + dz * dz);
             extra[corner] = (len > 0.0f && bvh_occluded(nodes, blocks, ox, oy, oz, dx, dy, dz, 0.0f,

@@ -76,7 +76,9 @@ min = [-1.07, 0.31, -0.73]
 max = [1.13, 1.17, 0.89]
 dims = [3, 2, 2]
 """
-SETTINGS = dict(face_size=4, texel_samples=2, light_samples=2, seed=3, visibility_size=0)
+# Relocation off: the hall's invalid probe is what makes hits fall back to the nearest valid probe
+# (test_bake_relocate.py covers the bounce of moved probes).
+SETTINGS = dict(face_size=4, texel_samples=2, light_samples=2, seed=3, visibility_size=0, relocate=False)
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import pytest
 
 from shgrid.bake import BakeSettings, bake
 from shgrid.bake.capture import capture_brick  # the kernel path
-from shgrid.bake.context import VISIBILITY_REACH
+from shgrid.bake.context import VISIBILITY_REACH, bake_context
 from shgrid.core import cubemap, sh
 from shgrid.io import exr
 from shgrid.reference import capture as ref
@@ -33,7 +33,7 @@ ATOL_TEXEL_FRACTION = 1e-6
 MAX_EDGE_CASES = 2
 
 # A room: a floor, a wall between the probe columns, a closed crate around probe 0 (which sees only
-# back faces: invalid), a ceiling lamp and a small red emitter of different power (the emitter CDF),
+# back faces where it stands: relocation moves it out), a ceiling lamp and a small red emitter of different power (the emitter CDF),
 # a point, a spot and a directional light, and a constant sky through the open sides.
 ROOM = """
 [[material]]
@@ -162,8 +162,9 @@ def case(request, tmp_path_factory):
             for b0 in range(0, n, brick)]
     kernel = {k: np.concatenate([c[k] for c in caps]) for k in ("total", "indirect", "backface", "visibility", "rays")}
     kernel["maps"] = np.stack([c["maps"][p] for c in caps for p in sorted(c["maps"])])
+    # Probes moved by relocation (the bake's pre-pass) capture, and are looked at, where they stand.
     mirror = ref.capture(scene, np.arange(n), s.face_size, s.texel_samples, s.light_samples, s.seed, True,
-                         s.visibility_size, VISIBILITY_REACH)
+                         s.visibility_size, VISIBILITY_REACH, relocation=bake_context(scene, s).offsets)
     return request.param, scene, s, kernel, mirror
 
 
@@ -222,8 +223,10 @@ def test_backface_fraction_and_validity(case):
     np.testing.assert_allclose(kernel["backface"], mirror["backface"], rtol=0,
                                atol=MAX_EDGE_CASES / rays_per_probe, err_msg=name)
     assert np.array_equal(kernel["backface"] <= s.backface_threshold, mirror["backface"] <= s.backface_threshold)
-    if name == "room":  # probe 0 stands in a closed crate: every ray meets its inside
-        assert mirror["backface"][0] == 1.0 and (mirror["backface"][1:] < s.backface_threshold).all()
+    if name == "room":  # probe 0 stands in a closed crate: relocation moves it out, and it is valid
+        # (tests/test_bake_relocate.py: without relocation every ray meets the crate's inside)
+        assert (bake_context(scene, s).offsets[0] != 0).any()
+        assert (mirror["backface"] < s.backface_threshold).all()
 
 
 def test_visibility_maps(case):
@@ -242,8 +245,8 @@ def test_bake_adds_the_delta_lights(tmp_path, bounces):
     s = BakeSettings.from_scene(scene, bounces=bounces, **CASES["room"][1])
     vol, _ = bake(scene, s)
     m = ref.capture(scene, np.arange(scene.grid.count), s.face_size, s.texel_samples, s.light_samples, s.seed,
-                    bounces > 0, s.visibility_size, VISIBILITY_REACH)
-    deltas = ref.delta_lights(scene, scene.grid.positions().reshape(-1, 3))
+                    bounces > 0, s.visibility_size, VISIBILITY_REACH, relocation=vol.relocation)
+    deltas = ref.delta_lights(scene, vol.probe_positions())
     expected = m["total"] + deltas
     scale = np.abs(expected).max()
     np.testing.assert_allclose(vol.coeffs.reshape(-1, 9, 3), expected, rtol=0, atol=RTOL_PROJECT * scale)

@@ -197,7 +197,7 @@ def case(request):
     kernel["maps"] = np.stack([c["maps"][p] for c in caps for p in sorted(c["maps"])])
     kernel["bricks"] = [c["rays"] for c in caps]
     mirror = ref.capture(scene, np.arange(n), s.face_size, s.texel_samples, s.light_samples, s.seed, True,
-                         0, VISIBILITY_REACH)
+                         0, VISIBILITY_REACH, relocation=bake_context(scene, s).offsets)
     return request.param, scene, s, kernel, mirror
 
 
@@ -205,7 +205,7 @@ def primary_geometry(scene, s):
     """Every probe ray's geometric hit, as if no material made holes: (P, R) triangle (-1: none)."""
     n = scene.grid.count
     d = ref.probe_rays_float32(s.face_size, s.texel_samples, s.seed, np.arange(n)).reshape(-1, 3)
-    o = np.repeat(scene.grid.positions().reshape(-1, 3), d.shape[0] // n, axis=0)
+    o = np.repeat(bake_context(scene, s).positions, d.shape[0] // n, axis=0)
     return ref_trace.closest(scene.triangles, o, d, epsilon=ref.scene_arrays(scene).epsilon).triangle.reshape(n, -1)
 
 

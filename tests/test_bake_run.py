@@ -101,9 +101,13 @@ min = [0, 0, 0]
 max = [1, 0, 0]
 dims = [2, 1, 1]
 """))
-    vol, report = bake(scene, BakeSettings.from_scene(scene, face_size=8, bounces=1))
+    vol, report = bake(scene, BakeSettings.from_scene(scene, face_size=8, bounces=1, relocate=False))
     assert vol.validity.reshape(-1).tolist() == [1.0, 0.0]
-    assert report.invalid_probes == 1
+    assert report.invalid_probes == 1 and vol.relocation is None
+    # Relocation moves it out of the box (0.2 m wide; it may go 0.45 m): valid, and recorded.
+    vol, report = bake(scene, BakeSettings.from_scene(scene, face_size=8, bounces=1))
+    assert vol.validity.reshape(-1).tolist() == [1.0, 1.0] and report.relocated_probes == 1
+    assert not vol.relocation[0, 0, 0].any() and 0.1 < abs(vol.relocation[0, 0, 1, 0]) <= 0.45 + 1e-6
 
 
 def test_determinism_and_brick_size(furnace):
@@ -122,7 +126,7 @@ def test_cli_bake_then_query(tmp_path, capsys):
     out = tmp_path / "furnace.exr"
     assert cli.main(["bake", str(SCENES / "furnace.toml"), "-o", str(out), "--dims", "2", "2", "2",
                      "--face-size", "8", "--bounces", "2", "--save-cubemaps", str(tmp_path), "--probe", "1", "0", "1"]) == 0
-    assert "8 probes, 0 invalid, 2 bounce(s)" in capsys.readouterr().out
+    assert "8 probes, 0 invalid, 0 relocated, 2 bounce(s)" in capsys.readouterr().out
     vol = ProbeVolume.load(out)
     meta = vol.meta
     assert meta["scene"] == "furnace" and meta["bounces_reached"] == 2 and meta["settings"]["face_size"] == 8

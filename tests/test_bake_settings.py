@@ -62,7 +62,7 @@ def test_table_gives_what_the_scene_hashes(tmp_path, text):
 BAD_TABLES = [
     # (table, message after "s.toml: ")
     ("[bake]\nfaces_size = 3\n", 'bake.faces_size is not a key of [bake]; did you mean "face_size"? ([bake] takes: '
-     "face_size, bounces, texel_samples, light_samples, seed, backface_threshold, tolerance, max_bounces)"),
+     "face_size, bounces, texel_samples, light_samples, seed, backface_threshold, tolerance, max_bounces, relocate)"),
     ('[bake]\nbounces = "many"\n', 'bake.bounces must be a whole number of bounces or "auto", got "many"'),
     ("[bake]\nbounces = -1\n", "bake.bounces must be at least 0, got -1"),
     ("[bake]\nface_size = 0\n", "bake.face_size must be from 1 to 4096, got 0"),
@@ -75,6 +75,8 @@ BAD_TABLES = [
     ("[bake]\nbackface_threshold = nan\n", "bake.backface_threshold must be finite, got nan"),
     ('[bake]\ntolerance = "small"\n', "bake.tolerance must be a positive fraction, got a string 'small'"),
     ("[bake]\ntolerance = 0\n", "bake.tolerance must be a positive fraction (0.001 = 0.1 %), got 0"),
+    ('[bake]\nrelocate = "yes"\n', "bake.relocate must be true or false, got a string 'yes'"),
+    ("[bake]\nrelocate = 1\n", "bake.relocate must be true or false, got a number 1"),
     ("bake = 3\n", "bake must be a table ([bake]), got a number 3"),
 ]
 

@@ -31,7 +31,7 @@ from ..volume.info import fibonacci_directions
 
 TEST_RAYS = 96          # rays per probe and candidate position
 BACKFACE_LIMIT = 0.0    # a probe seeing a larger fraction of back faces is moved
-CLEARANCE = 0.25        # ... and one whose nearest front hit is closer than this × the smallest spacing
+CLEARANCE = 0.02        # ... and one whose nearest front hit is closer than this × the smallest spacing
 MAX_SHIFT = 0.45        # candidates lie within ± this × the spacing of the grid point, per axis
 CANDIDATES = 7          # candidate positions per axis (the grid point is the middle one)
 BATCH_PROBES = 512      # probes whose candidates are traced in one go: bounded memory

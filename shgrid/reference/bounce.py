@@ -43,7 +43,7 @@ def blend(coeffs, validity, nearest, grid, idx, w, g, extra=None):
 
 
 def bounce(scene, coeffs, validity, nearest, probes, t, code, mask, face_size: int, texel_samples: int = 1,
-           seed: int = 0, shade=None) -> dict:
+           seed: int = 0, shade=None, relocation=None) -> dict:
     """Mirror of ``bounce_brick``: one more reflection gathered from the previous indirect volume.
 
     Parameters
@@ -59,6 +59,8 @@ def bounce(scene, coeffs, validity, nearest, probes, t, code, mask, face_size: i
         Each ray's shade record from the capture (albedo at the hit, side of its normal), which
         the bounce reads in place of the triangle's albedo and front normal; needed (and only
         read) for a scene with per-hit materials (``MATERIALS=1``).
+    relocation : (N, 3), optional
+        Offsets of every probe of the grid (the bake's ``relocate``): the rays start there.
 
     Returns
     -------
@@ -85,6 +87,8 @@ def bounce(scene, coeffs, validity, nearest, probes, t, code, mask, face_size: i
         rec = np.asarray(shade, np.float64).reshape(-1, 4)[front]
         nrm, albedo = a.normal[tri] * rec[:, 3:], rec[:, :3]
     pos = scene.grid.positions().reshape(-1, 3)[probes]
+    if relocation is not None:
+        pos = pos + np.asarray(relocation, np.float64).reshape(-1, 3)[probes]
     x = pos[front // nrays] + t[front, None] * d[front] + normal_offset(scene.grid) * nrm
     idx, w, g = locate_cell(scene.grid, x)
     extra = ((mask[front, None].astype(np.int64) >> np.arange(8)) & 1).astype(np.float64)

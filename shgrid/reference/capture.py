@@ -372,15 +372,19 @@ def normal_offset(grid) -> float:
     return float(NORMAL_OFFSET_FRACTION * spacing[spacing > 0].min()) if (spacing > 0).any() else 0.0
 
 
-def probe_visibility_mask(arrays: SceneArrays, grid, x, n) -> np.ndarray:
+def probe_visibility_mask(arrays: SceneArrays, grid, x, n, relocation=None) -> np.ndarray:
     """Which of the 8 probes of the cell around x + offset·n see the point x (N,): (N,) uint8 bits.
 
-    A probe sees it when the segment from x + ε n to the probe is free (``capture.cl``).
+    A probe sees it when the segment from x + ε n to the probe is free (``capture.cl``); the
+    probes stand at their grid points moved by ``relocation`` ((N, 3) offsets of the whole grid).
     """
     eps = arrays.epsilon
     idx, _, _ = locate_cell(grid, x + normal_offset(grid) * n)
     so = x + eps * n
-    q = grid.positions().reshape(-1, 3)[idx] - so[:, None]            # (N, 8, 3)
+    at = grid.positions().reshape(-1, 3)
+    if relocation is not None:
+        at = at + np.asarray(relocation, np.float64).reshape(-1, 3)
+    q = at[idx] - so[:, None]                                         # (N, 8, 3)
     length = np.linalg.norm(q, axis=2)
     safe = np.where(length > 0, length, 1.0)
     blocked = occluded(arrays.triangles, np.broadcast_to(so[:, None], q.shape).reshape(-1, 3),
@@ -425,7 +429,8 @@ class FixedCoverage(Surfaces):
         return out
 
 
-def blend_dependent(arrays: SceneArrays, grid, x, n, seed: int, probe, ray, light_samples: int) -> np.ndarray:
+def blend_dependent(arrays: SceneArrays, grid, x, n, seed: int, probe, ray, light_samples: int,
+                    relocation=None) -> np.ndarray:
     """(N,) bool: the direct light or the probe-visibility mask at points x (normals n, counters
     probe, ray, as :func:`direct_irradiance`) changes with the coverage draws of their secondary
     rays on BLEND surfaces: it differs between every such draw kept and every one skipped
@@ -434,7 +439,7 @@ def blend_dependent(arrays: SceneArrays, grid, x, n, seed: int, probe, ray, ligh
     for kept in (False, True):
         fixed = dataclasses.replace(arrays, surfaces=FixedCoverage.around(arrays.surfaces, kept))
         out.append((direct_irradiance(fixed, x, n, seed, probe, ray, light_samples),
-                    probe_visibility_mask(fixed, grid, x, n)))
+                    probe_visibility_mask(fixed, grid, x, n, relocation)))
     (e0, m0), (e1, m1) = out
     return (e0 != e1).any(axis=1) | (m0 != m1)
 
@@ -443,7 +448,7 @@ def blend_dependent(arrays: SceneArrays, grid, x, n, seed: int, probe, ray, ligh
 
 
 def capture(scene, probes, face_size: int, texel_samples: int = 1, light_samples: int = 16, seed: int = 0,
-            direct: bool = True, visibility_size: int = 0, visibility_reach: float = 1.5) -> dict:
+            direct: bool = True, visibility_size: int = 0, visibility_reach: float = 1.5, relocation=None) -> dict:
     """Mirror of ``capture_brick``: the capture kernel, the projection and the host's summaries.
 
     Parameters
@@ -457,6 +462,9 @@ def capture(scene, probes, face_size: int, texel_samples: int = 1, light_samples
         O of the O × O octahedral distance maps (0: none).
     visibility_reach : float
         Distances are clamped to this many cell diagonals (the bake's ``VISIBILITY_REACH``).
+    relocation : (N, 3), optional
+        Offsets of every probe of the grid (the bake's ``relocate``): the probes capture there
+        and the probe masks look at the moved probes (``probe_offsets`` of the kernel).
 
     Returns
     -------
@@ -480,6 +488,8 @@ def capture(scene, probes, face_size: int, texel_samples: int = 1, light_samples
     s, k = face_size, texel_samples
     texels, nrays = 6 * s * s, 6 * s * s * k * k
     pos = scene.grid.positions().reshape(-1, 3)[probes]
+    if relocation is not None:
+        pos = pos + np.asarray(relocation, np.float64).reshape(-1, 3)[probes]
     if a.surfaces is None:
         d = probe_rays(s, k, seed, probes).reshape(-1, 3)
     else:   # the kernel's float32 directions, whose bits key the BLEND coverage draws
@@ -507,14 +517,14 @@ def capture(scene, probes, face_size: int, texel_samples: int = 1, light_samples
     if direct and front.size:
         x = o[front] + h.t[front, None] * d[front]
         nrm = a.normal[tri] * side[front, None]      # facing the ray (side is +1 but on double-sided backs)
-        mask[front] = probe_visibility_mask(a, scene.grid, x, nrm)
+        mask[front] = probe_visibility_mask(a, scene.grid, x, nrm, relocation)
         ed = direct_irradiance(a, x, nrm, seed, probes[front // nrays], front % nrays, light_samples)
         lr = albedo * ed / math.pi
         total[front] += lr
         indirect[front] = lr
         if a.surfaces is not None and has_blend(a.surfaces):
             drawn[front] = blend_dependent(a, scene.grid, x, nrm, seed, probes[front // nrays], front % nrays,
-                                           light_samples)
+                                           light_samples, relocation)
 
     maps_total = total.reshape(len(probes), texels, k * k, 3).mean(axis=2)
     maps_ind = indirect.reshape(len(probes), texels, k * k, 3).mean(axis=2)

@@ -12,20 +12,25 @@ from ..core import sh
 from ..core.octahedral import octahedral_texel
 
 
-def probe_positions(grid, idx):
-    """World positions (N, 3) of the probes with flat indices ``idx`` (N,)."""
+def probe_positions(grid, idx, relocation=None):
+    """World positions (N, 3) of the probes with flat indices ``idx`` (N,), moved by ``relocation``
+    ((nz, ny, nx, 3) offsets, the volume's relocation layer) when given (volume_probe_moved in
+    kernels/volume_sample.h)."""
     nx, ny, _ = grid.dims
     ijk = np.stack([idx % nx, (idx // nx) % ny, idx // (nx * ny)], axis=-1)
     lo, hi, dims = np.array(grid.bounds_min), np.array(grid.bounds_max), np.array(grid.dims)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(dims > 1, lo + (hi - lo) * ijk / np.maximum(dims - 1, 1), (lo + hi) / 2)
+        q = np.where(dims > 1, lo + (hi - lo) * ijk / np.maximum(dims - 1, 1), (lo + hi) / 2)
+    if relocation is not None:
+        q = q + np.asarray(relocation, np.float64).reshape(-1, 3)[idx]
+    return q
 
 
-def _visibility_weight(visibility, grid, idx, p, n):
+def _visibility_weight(visibility, grid, idx, p, n, relocation=None):
     """Mirror of visibility_weights in kernels/leak.h for one corner: (N,) weights."""
     o2 = visibility.shape[-2]
     size = int(round(np.sqrt(o2)))
-    v = p - probe_positions(grid, idx)
+    v = p - probe_positions(grid, idx, relocation)
     d = np.linalg.norm(v, axis=1)
     safe = np.where(d > 0, d, 1.0)
     m = visibility.reshape(-1, o2, 2)[idx, octahedral_texel(v / safe[:, None], size)]
@@ -38,7 +43,7 @@ def _visibility_weight(visibility, grid, idx, p, n):
 
 def query(coeffs, validity, nearest, grid, positions, normals, normal_offset=0.0,
           sigma=(1.0, 1.0), clamp_negative=False, return_weight_sum=False, leak="validity",
-          visibility=None, corner_weight=None):
+          visibility=None, corner_weight=None, relocation=None):
     """Irradiance at points from a probe volume, float64.
 
     Parameters
@@ -46,7 +51,9 @@ def query(coeffs, validity, nearest, grid, positions, normals, normal_offset=0.0
     coeffs : (nz, ny, nx, 9, 3); validity : (nz, ny, nx); nearest : (nz·ny·nx,) flat index of the
         nearest valid probe; grid : :class:`shgrid.core.grid.Grid`; positions, normals : (N, 3);
         sigma : window factors of bands 1 and 2; leak : "none", "validity" or "visibility", as
-        ProbeVolume.irradiance, with visibility (nz, ny, nx, O·O, 2).
+        ProbeVolume.irradiance, with visibility (nz, ny, nx, O·O, 2); relocation : (nz, ny, nx, 3)
+        offsets of the probes, optional: the visibility test measures from the moved probes (the
+        trilinear weights stay the grid's).
     corner_weight : callable, optional
         ``corner_weight(idx)`` → (N,) weights of the corners with flat probe indices ``idx`` (N,),
         multiplied into the validity weights (leak "trace",
@@ -77,7 +84,7 @@ def query(coeffs, validity, nearest, grid, positions, normals, normal_offset=0.0
             idx = cell.corners[:, corner]
             w = cell.weights(corner) * (val[idx] if leak != "none" else 1.0)
             if extra_on and leak == "visibility":
-                w = w * _visibility_weight(visibility, grid, idx, p, n)
+                w = w * _visibility_weight(visibility, grid, idx, p, n, relocation)
             elif extra_on and corner_weight is not None:
                 w = w * corner_weight(idx)
             acc += w[:, None] * flat[idx]

@@ -1,6 +1,6 @@
 """Float64 mirror of ``kernels/query_scene.cl``'s leak "trace": each of a point's 8 probes counts only
 where the segment from the point (moved off its surface by the scene's epsilon) to the probe meets
-no geometry, traced brute force (:func:`shgrid.reference.tracer.occluded`); the blend and the
+no geometry (the probe where it stands: moved by the volume's relocation layer), traced brute force (:func:`shgrid.reference.tracer.occluded`); the blend and the
 irradiance are :func:`shgrid.reference.query.query`'s. Exact direct light (Monte-Carlo light
 sampling) has no mirror here.
 """
@@ -15,7 +15,7 @@ from .tracer import occluded
 
 
 def query_scene(coeffs, validity, nearest, grid, positions, normals, scene, normal_offset=0.0,
-                sigma=(1.0, 1.0), clamp_negative=False, return_weight_sum=False):
+                sigma=(1.0, 1.0), clamp_negative=False, return_weight_sum=False, relocation=None):
     """Irradiance at points with leak "trace", float64.
 
     Parameters
@@ -24,6 +24,8 @@ def query_scene(coeffs, validity, nearest, grid, positions, normals, scene, norm
         As :func:`shgrid.reference.query.query`.
     scene : shgrid.scene.Scene
         The level whose triangles block the point-to-probe segments.
+    relocation : (nz, ny, nx, 3), optional
+        Probe offsets (the volume's relocation layer): segments end at the moved probes.
 
     Returns
     -------
@@ -35,7 +37,7 @@ def query_scene(coeffs, validity, nearest, grid, positions, normals, scene, norm
     origin = np.asarray(positions, np.float64) + eps * n
 
     def unblocked(idx):
-        seg = probe_positions(grid, idx) - origin
+        seg = probe_positions(grid, idx, relocation) - origin
         length = np.linalg.norm(seg, axis=1)
         tmax = 1.0 - eps / np.where(length > 0, length, 1.0)
         blocked = occluded(scene.triangles, origin, seg, tmax, epsilon=0.0) & (length > 0)

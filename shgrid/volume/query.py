@@ -38,6 +38,8 @@ class QueryArgs:
     visibility: object     # buffer: (nprobes, O*O, 2) float32 (one dummy map without the layer)
     vis_size: int          # O
     leak_mode: int         # index in LEAK_MODES
+    offsets: object        # buffer: (nprobes, 3) float32 relocation offsets (one dummy without the layer)
+    relocated: bool        # the volume has a relocation layer
     positions: object      # buffer: (n, 3) float32
     normals: object        # buffer: (n, 3) float32
     out: object            # buffer: (n, 3) float32
@@ -51,6 +53,7 @@ class QueryArgs:
     def values(self) -> list:
         g = self.grid
         return [self.records, self.nearest, self.visibility, np.int32(self.vis_size), np.int32(self.leak_mode),
+                self.offsets, np.int32(bool(self.relocated)),
                 self.positions, self.normals, self.out, self.outside,
                 *(np.float32(v) for v in g.bounds_min), *(np.float32(v) for v in g.bounds_max),
                 *(np.int32(d) for d in g.dims), np.float32(self.normal_offset),
@@ -115,10 +118,11 @@ def query_volume(volume, positions, normals, options: QueryOptions | None = None
         args = (volume.layer(opts.source_layer), volume.validity, volume.nearest_valid, volume.grid, p, n)
         if opts.leak == "trace":
             e, outside = reference_query_scene(*args, opts.scene, opts.normal_offset, opts.sigma,
-                                               opts.clamp_negative)
+                                               opts.clamp_negative, relocation=volume.relocation)
         else:
             e, outside = reference_query(*args, opts.normal_offset, opts.sigma, opts.clamp_negative,
-                                         leak=opts.leak, visibility=volume.visibility)
+                                         leak=opts.leak, visibility=volume.visibility,
+                                         relocation=volume.relocation)
     else:
         e, outside, bad = run_kernel(volume, p, n, opts)
         if bad:
@@ -155,7 +159,10 @@ def run_kernel(volume, positions: np.ndarray, normals: np.ndarray, options: Quer
     per_item = 1 if use_scene else QUERY_POINTS_PER_ITEM  # query.cl: points per work-item
     base = QueryArgs(records=cl.to_device(records), nearest=cl.to_device(volume.nearest_valid),
                      visibility=cl.to_device(vis), vis_size=math.isqrt(vis.shape[-2]),
-                     leak_mode=LEAK_MODES.index(options.leak), positions=None, normals=None, out=None,
+                     leak_mode=LEAK_MODES.index(options.leak),
+                     offsets=cl.to_device(np.zeros(3, np.float32) if volume.relocation is None
+                                          else np.ascontiguousarray(volume.relocation, np.float32)),
+                     relocated=volume.relocation is not None, positions=None, normals=None, out=None,
                      outside=obuf, grid=volume.grid, normal_offset=options.normal_offset, sigma=options.sigma,
                      clamp_negative=options.clamp_negative, n=0)
     for start in range(0, count, QUERY_CHUNK):
