@@ -33,7 +33,7 @@ TEST_RAYS = 96          # rays per probe and candidate position
 BACKFACE_LIMIT = 0.0    # a probe seeing a larger fraction of back faces is moved
 CLEARANCE = 0.02        # ... and one whose nearest front hit is closer than this × the smallest spacing
 MAX_SHIFT = 0.45        # candidates lie within ± this × the spacing of the grid point, per axis
-CANDIDATES = 7          # candidate positions per axis (the grid point is the middle one)
+CANDIDATES = 7          # candidate positions per axis, odd (the grid point is the middle one)
 BATCH_PROBES = 512      # probes whose candidates are traced in one go: bounded memory
 
 
@@ -82,7 +82,8 @@ def probe_tests(scene, tracer, positions, directions=None):
 def candidate_offsets(spacing) -> np.ndarray:
     """(C, 3) offsets of the candidate lattice in metres, in lattice order (z, then y, then x slowest
     last); flat axes (spacing 0) are not moved along."""
-    steps = np.linspace(-MAX_SHIFT, MAX_SHIFT, CANDIDATES)
+    half = CANDIDATES // 2
+    steps = MAX_SHIFT * np.arange(-half, half + 1) / half     # the grid point itself exactly 0
     axes = [steps * s if s > 0 else np.zeros(1) for s in np.asarray(spacing, np.float64)]
     z, y, x = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")
     return np.stack([x.reshape(-1), y.reshape(-1), z.reshape(-1)], axis=-1)
