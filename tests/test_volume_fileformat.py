@@ -110,3 +110,43 @@ def test_non_finite_and_inconsistent_npz(tmp_path, rng):
     np.savez(tmp_path / "v2.npz", coeffs=vol.coeffs, validity=np.full(vol.grid.shape, 2.0), **header)
     with pytest.raises(ShgridError, match=r"v2\.npz: validity must lie in \[0, 1\]"):
         ProbeVolume.load(tmp_path / "v2.npz")
+
+
+@pytest.mark.parametrize("suffix, half", [(".exr", False), (".exr", True), (".npz", False)])
+def test_relocation_layer_round_trip(suffix, half, tmp_path, rng):
+    # The relocation. layer (CONVENTIONS §6): metres, float32 even in half files.
+    base = random_volume(rng, dims=(4, 3, 2))
+    offsets = rng.uniform(-0.45, 0.45, base.grid.shape + (3,)) * base.grid.spacing
+    vol = ProbeVolume(base.coeffs, base.grid.bounds_min, base.grid.bounds_max, relocation=offsets)
+    path = tmp_path / f"v{suffix}"
+    vol.save(path, half=half)
+    back = ProbeVolume.load(path)
+    np.testing.assert_array_equal(back.relocation, offsets.astype(np.float32))
+    np.testing.assert_allclose(back.probe_positions(), vol.grid.positions().reshape(-1, 3) + offsets.reshape(-1, 3),
+                               atol=1e-6)
+    if suffix == ".exr":
+        with OpenEXR.File(str(path), separate_channels=True) as f:
+            ch = f.channels()
+            assert {"relocation.X", "relocation.Y", "relocation.Z"} <= set(ch)
+            assert ch["relocation.Y"].pixels[1 * 3 + 2, 3] == np.float32(offsets[1, 2, 3, 1])
+
+
+def test_relocation_refusals(tmp_path, rng):
+    vol = random_volume(rng, dims=(3, 2, 2))
+    far = np.zeros(vol.grid.shape + (3,))
+    far[1, 0, 2, 0] = 0.6 * vol.grid.spacing[0]
+    with pytest.raises(ShgridError, match=r"relocation offset of probe 8 .* leaves its cell: each component must be "
+                                          r"at most half the spacing"):
+        ProbeVolume(vol.coeffs, vol.grid.bounds_min, vol.grid.bounds_max, relocation=far)
+    with pytest.raises(ShgridError, match=r"relocation has shape \(2, 2, 3\), expected \(2, 2, 3, 3\)"):
+        ProbeVolume(vol.coeffs, vol.grid.bounds_min, vol.grid.bounds_max, relocation=np.zeros((2, 2, 3)))
+    header = {k: np.asarray(v) for k, v in header_values(vol.grid, vol.meta).items()}
+    np.savez(tmp_path / "r.npz", coeffs=vol.coeffs, validity=vol.validity, relocation=np.zeros((1, 3)), **header)
+    with pytest.raises(ShgridError, match=r"r\.npz: relocation has shape \(1, 3\), need \(2, 2, 3, 3\)"):
+        ProbeVolume.load(tmp_path / "r.npz")
+    exr.write_channels(str(tmp_path / "r.exr"), {**{n: np.zeros((4, 3), np.float32) for n in SH_CHANNELS},
+                                                  "validity.V": np.ones((4, 3), np.float32),
+                                                  "relocation.X": np.zeros((4, 3), np.float32)},
+                       header_values(vol.grid, vol.meta))
+    with pytest.raises(ShgridError, match=r"r\.exr: relocation layer incomplete \(relocation\.Y, relocation\.Z missing\)"):
+        ProbeVolume.load(tmp_path / "r.exr")

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from shgrid import cli
 from shgrid.volume import ProbeVolume, fibonacci_directions
@@ -40,3 +41,22 @@ def test_cli_info(tmp_path, rng, capsys):
     assert "5 x 4 x 3 = 60 probes" in out and "invalid" in out
     assert cli.main(["info", str(path), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["probes"] == 60
+
+
+def test_info_shows_relocated_probes(tmp_path, rng, capsys):
+    base = random_volume(rng)                                 # 5 x 4 x 3 over a 1 m box
+    r = np.zeros(base.grid.shape + (3,))
+    r[0, 1, 2] = [0.3 * base.grid.spacing[0], 0, 0]
+    r[2, 3, 4] = [0, -0.45 * base.grid.spacing[1], 0.1 * base.grid.spacing[2]]
+    v = np.ones(base.grid.shape)
+    v[2, 3, 4] = 0
+    vol = ProbeVolume(base.coeffs, base.grid.bounds_min, base.grid.bounds_max, v, relocation=r)
+    info = vol.info()
+    assert info["relocated_probes"] == 2 and info["relocated_invalid"] == 1
+    assert info["max_relocation"] == pytest.approx(0.45, abs=1e-6) and info["layers"] == ["total", "relocation"]
+    path = tmp_path / "moved.exr"
+    vol.save(path)
+    assert cli.main(["info", str(path)]) == 0
+    assert "relocated     2 probes moved off their grid point by the bake (1 still invalid), at most 0.45 x the " \
+           "spacing" in capsys.readouterr().out
+    assert random_volume(rng).info()["relocated_probes"] == 0

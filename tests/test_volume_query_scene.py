@@ -140,3 +140,55 @@ def test_cli_leak_and_direct(two_rooms, tmp_path, capsys):
     assert cli.main(args + ["--direct", "exact"]) == 2
     assert "--direct exact needs --scene SCENE" in capsys.readouterr().err
     assert cli.main(args + ["--direct", "exact", "--scene", str(SCENES / "two_rooms.toml")]) == 0
+
+
+@pytest.mark.parametrize("leak", ["visibility", "trace"])
+def test_relocated_probes_kernel_matches_reference(two_rooms, leak, rng):
+    # A relocation layer (random offsets within the cells): the kernels measure the leak tests from
+    # the moved probes as the float64 mirrors do.
+    scene, vol = two_rooms
+    half = 0.45 * vol.grid.spacing
+    moved = ProbeVolume(vol.coeffs, vol.grid.bounds_min, vol.grid.bounds_max, vol.validity, vol.indirect,
+                        visibility=vol.visibility, relocation=rng.uniform(-half, half, vol.grid.shape + (3,)))
+    p, n = room_points(rng, -3.9, 3.9, 400)
+    kw = dict(leak=leak, scene=scene if leak == "trace" else None)
+    a = moved.irradiance(p, n, **kw)
+    b = moved.irradiance(p, n, reference=True, **kw)
+    close = np.isclose(a, b, rtol=1e-4, atol=1e-5).all(axis=1)
+    assert close.mean() > 0.99, f"{leak}: {np.count_nonzero(~close)} points differ"
+    assert not np.allclose(a, vol.irradiance(p, n, **kw), rtol=1e-3)   # the offsets are used
+
+
+def test_trace_looks_at_the_moved_probe(tmp_path):
+    # A wall at x = 0.8 between a point at x = 0.3 and probe 1's grid point (x = 1): moved to
+    # x = 0.6, in front of the wall, the probe is seen and blended with its trilinear weight.
+    scene = load_scene(write_scene(tmp_path, """
+[[material]]
+name = "grey"
+albedo = [0.5, 0.5, 0.5]
+[[object]]
+shape = "quad"
+corner = [0.8, -5, -5]
+edge1 = [0, 10, 0]
+edge2 = [0, 0, 10]
+material = "grey"
+[sky]
+radiance = [1, 1, 1]
+[grid]
+min = [0, 0, 0]
+max = [1, 0, 0]
+dims = [2, 1, 1]
+"""))
+    c = np.zeros((1, 1, 2, 9, 3))
+    c[0, 0, :, 0] = [[1.0] * 3, [3.0] * 3]
+    offsets = np.zeros((1, 1, 2, 3))
+    offsets[0, 0, 1, 0] = -0.4
+    p, n = np.array([[0.3, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]])
+    kw = dict(leak="trace", scene=scene, normal_offset=0.0)
+    still = ProbeVolume(c, (0, 0, 0), (1, 0, 0))
+    moved = ProbeVolume(c, (0, 0, 0), (1, 0, 0), relocation=offsets)
+    e_l00 = np.pi * np.sqrt(1 / (4 * np.pi))        # E of L00 = 1 (A_0 Y_00)
+    for reference in (False, True):
+        np.testing.assert_allclose(still.irradiance(p, n, reference=reference, **kw), e_l00 * 1.0, rtol=1e-5)
+        np.testing.assert_allclose(moved.irradiance(p, n, reference=reference, **kw), e_l00 * (0.7 + 0.3 * 3.0),
+                                   rtol=1e-5)

@@ -7,7 +7,7 @@ every probe) through the scene's tracer. A probe needs moving when
 - more than :data:`BACKFACE_LIMIT` of them hit a back face (it stands inside a closed object or
   behind a one-sided wall: the bake would call it invalid), or
 - its nearest front hit is closer than :data:`CLEARANCE` × the smallest probe spacing (it stands
-  against a surface, where its order-2 probe sees half the world at grazing distance).
+  practically on a surface).
 
 Such a probe is tried at the candidate positions of a lattice inside its cell,
 :data:`CANDIDATES` per axis from −:data:`MAX_SHIFT` to +:data:`MAX_SHIFT` × the spacing (so a
@@ -31,7 +31,11 @@ from ..volume.info import fibonacci_directions
 
 TEST_RAYS = 96          # rays per probe and candidate position
 BACKFACE_LIMIT = 0.0    # a probe seeing a larger fraction of back faces is moved
-CLEARANCE = 0.02        # ... and one whose nearest front hit is closer than this × the smallest spacing
+# ... and one whose nearest front hit is closer than this × the smallest spacing: practically on the
+# surface. Moving valid probes that stand farther off scored worse against Mitsuba in the Cornell
+# box (clearance 0.02, 0.1, 0.25 of the spacing: median 7.38, 7.41, 7.41 % where 0 gives 7.31 %;
+# validation/README.md), since queries keep the grid point's weight.
+CLEARANCE = 0.01
 MAX_SHIFT = 0.45        # candidates lie within ± this × the spacing of the grid point, per axis
 CANDIDATES = 7          # candidate positions per axis, odd (the grid point is the middle one)
 BATCH_PROBES = 512      # probes whose candidates are traced in one go: bounded memory

@@ -61,6 +61,9 @@ def cmd_info(args) -> int:
     print(f"  bounds        {v3(info['bounds_min'])} .. {v3(info['bounds_max'])} m")
     print(f"  spacing       {v3(info['spacing'])} m")
     print(f"  invalid       {info['invalid_probes']} probes (validity 0), {info['partly_valid_probes']} partly valid")
+    if "relocation" in info["layers"]:
+        print(f"  relocated     {info['relocated_probes']} probes moved off their grid point by the bake "
+              f"({info['relocated_invalid']} still invalid), at most {info['max_relocation']:.2f} x the spacing")
     print(f"  irradiance    min {v3(info['irradiance_min'])}  max {v3(info['irradiance_max'])} (RGB, over "
           f"{info['directions_checked']} directions per probe)")
     print(f"  negative E    {info['probes_with_negative_irradiance']} probes have directions with negative "

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import sh
-from .arrays import INDIRECT, TOTAL, VISIBILITY
+from .arrays import INDIRECT, RELOCATION, TOTAL, VISIBILITY
 
 INFO_DIRECTIONS = 1024  # directions per probe over which the irradiance range is checked
 INFO_BATCH = 1 << 24    # values per batch of the check: bounded memory for any volume
@@ -23,7 +23,8 @@ def fibonacci_directions(count: int) -> np.ndarray:
 def volume_info(volume, directions: int = INFO_DIRECTIONS) -> dict:
     """Facts about ``volume`` (a ProbeVolume) for ``shgrid info``, JSON-serialisable.
 
-    Grid (dims, bounds, spacing, probe count), invalid and partly valid probes, the range of the
+    Grid (dims, bounds, spacing, probe count), invalid and partly valid probes, the probes the bake
+    moved (``relocated_probes``, and the largest move as a fraction of the spacing), the range of the
     total layer's irradiance over ``directions`` directions per probe and how many probes have a
     direction with negative irradiance or negative order-2 radiance, the layers, the metadata.
     """
@@ -43,6 +44,9 @@ def volume_info(volume, directions: int = INFO_DIRECTIONS) -> dict:
         neg_l += int(np.count_nonzero((lrec < 0).any(axis=(1, 2))))
     v = volume.validity
     g = volume.grid
+    moved = volume.relocated
+    spacing = np.where(g.spacing > 0, g.spacing, 1.0)
+    shift = 0.0 if volume.relocation is None else float(np.abs(volume.relocation.reshape(-1, 3) / spacing).max())
     return {
         "dims": list(g.dims),
         "bounds_min": list(g.bounds_min),
@@ -51,12 +55,16 @@ def volume_info(volume, directions: int = INFO_DIRECTIONS) -> dict:
         "probes": g.count,
         "invalid_probes": int(np.count_nonzero(v == 0)),
         "partly_valid_probes": int(np.count_nonzero((v > 0) & (v < 1))),
+        "relocated_probes": int(np.count_nonzero(moved)),
+        "relocated_invalid": int(np.count_nonzero(moved & (v.reshape(-1) == 0))),
+        "max_relocation": round(shift, 6),
         "irradiance_min": e_min.tolist(),
         "irradiance_max": e_max.tolist(),
         "probes_with_negative_irradiance": neg_e,
         "probes_with_negative_radiance": neg_l,
         "directions_checked": directions,
         "layers": [TOTAL] + ([INDIRECT] if volume.indirect is not None else [])
-        + ([VISIBILITY] if volume.visibility is not None else []),
+        + ([VISIBILITY] if volume.visibility is not None else [])
+        + ([RELOCATION] if volume.relocation is not None else []),
         "meta": volume.meta,
     }
