@@ -125,3 +125,30 @@ def test_image_comparison_catches_regressions(plotter):
     moved = render_image(p)
     p.close()
     assert not images_match(moved, ref)[0], "a view turned by 2 degrees passed"
+
+
+def test_relocated_probes_drawn_where_they_stand(plotter):
+    base = synthetic_volume(invalid=[(1, 1, 1)])
+    r = np.zeros(base.grid.shape + (3,))
+    r[0, 1, 2] = (0.2, 0.0, -0.1)      # probe (2, 1, 0), valid
+    r[1, 1, 1] = (0.0, 0.15, 0.0)      # probe (1, 1, 1), invalid: its cross moves with it
+    vol = ProbeVolume(base.coeffs, base.grid.bounds_min, base.grid.bounds_max, base.validity, relocation=r)
+    moved, bad = int(vol.grid.flat_index(2, 1, 0)), int(vol.grid.flat_index(1, 1, 1))
+    added = field.add_probe_field(plotter, vol)
+    glyphs = added.meshes["glyphs"]
+    mine = np.asarray(glyphs.point_data["probe"]) == moved
+    centre = np.asarray(glyphs.points)[mine].mean(axis=0)
+    np.testing.assert_allclose(centre, vol.grid.positions()[0, 1, 2] + r[0, 1, 2], atol=1e-5)
+    lines = added.meshes["relocation"]
+    assert sorted(np.asarray(lines.cell_data["probe"]).tolist()) == sorted([moved, bad])
+    ends = np.asarray(lines.points).reshape(-1, 2, 3)[np.asarray(lines.cell_data["probe"]) == moved][0]
+    np.testing.assert_allclose(ends, [vol.grid.positions()[0, 1, 2], vol.grid.positions()[0, 1, 2] + r[0, 1, 2]],
+                               atol=1e-6)
+    assert {tuple(c) for c in np.asarray(lines.cell_data["colour"]).tolist()} == \
+        {tuple(int(round(255 * v)) for v in field.RELOCATED_YELLOW)}
+    marks = added.meshes["invalid"]
+    np.testing.assert_allclose(np.asarray(marks.points).mean(axis=0), vol.grid.positions()[1, 1, 1] + r[1, 1, 1],
+                               atol=1e-5)
+    assert "relocation" not in field.add_probe_field(plotter, base).meshes
+    hidden = field.add_probe_field(plotter, vol, invalid_style="hidden")
+    assert np.asarray(hidden.meshes["relocation"].cell_data["probe"]).tolist() == [moved]

@@ -26,6 +26,7 @@ GLYPH_SUBDIVISIONS = ((512, 3), (8192, 2), (None, 1))  # (at most this many prob
 GLYPH_RADIUS_FRACTION = 0.25  # default sphere radius × the probe spacing: spheres half a cell wide
 INVALID_GREY = (0.55, 0.55, 0.55)
 INVALID_RED = (0.9, 0.1, 0.1)
+RELOCATED_YELLOW = (0.95, 0.8, 0.1)  # the line from a relocated probe's grid point to where it stands
 
 
 def _glyph_nsub(count: int) -> int:
@@ -71,6 +72,9 @@ def add_probe_field(plotter, volume, radius=None, subsample: int = 1, exposure: 
                     layer: str = "total", window: str = "none", scalar_bar: bool = True) -> Added:
     """A sphere at every probe, lit by that probe alone.
 
+    A probe the bake relocated (the volume's ``relocation`` layer) is drawn where it stands, with a
+    yellow line from its grid point to it.
+
     Each vertex of a probe's sphere gets the probe's own order-2 irradiance E(n) for the vertex
     normal n (not interpolated between probes), shown as the exitant radiance E/π of a white
     diffuse ball (ρ = 1), or as E. All spheres form one merged mesh (one actor), with colours
@@ -104,7 +108,9 @@ def add_probe_field(plotter, volume, radius=None, subsample: int = 1, exposure: 
     Added
         ``actors``/``meshes`` ``"glyphs"`` (point arrays ``radiance`` or ``irradiance`` (P·V, 3)
         float32, ``colour`` (P·V, 3) uint8, ``probe`` (P·V,) int64, ``Normals``) and, where invalid
-        probes are drawn, ``"invalid"`` (lines and wireframe; cell array ``colour``, ``probe``).
+        probes are drawn, ``"invalid"`` (lines and wireframe; cell array ``colour``, ``probe``);
+        with relocated probes among those drawn, ``"relocation"`` (one line per moved probe from its
+        grid point to its position; cell arrays ``colour``, ``probe``).
     """
     if invalid_style not in INVALID_STYLES:
         raise ShgridError(f"unknown invalid-probe style {invalid_style!r}: use one of {', '.join(INVALID_STYLES)}")
@@ -122,7 +128,8 @@ def add_probe_field(plotter, volume, radius=None, subsample: int = 1, exposure: 
     s = slice(None, None, subsample)
     nz, ny, nx = volume.grid.shape
     flat = np.arange(nx * ny * nz).reshape(nz, ny, nx)[s, s, s].reshape(-1)
-    centres = volume.grid.positions().reshape(-1, 3)[flat]
+    grid_points = volume.grid.positions().reshape(-1, 3)[flat]
+    centres = volume.probe_positions()[flat]
     coeffs = volume.layer(layer).reshape(-1, 9, 3)[flat]
     invalid = volume.validity.reshape(-1)[flat] == 0
     shown = ~invalid if invalid_style in ("cross", "hidden") else np.ones(len(flat), bool)
@@ -148,10 +155,28 @@ def add_probe_field(plotter, volume, radius=None, subsample: int = 1, exposure: 
         added.actors["invalid"] = add_mesh(plotter, added.meshes["invalid"], scalars="colour", rgb=True,
                                            style="wireframe", line_width=3, lighting=False,
                                            show_scalar_bar=False)
+    moved = volume.relocated[flat] & (shown | (invalid_style != "hidden"))
+    if moved.any():
+        added.meshes["relocation"] = _relocation_lines(grid_points[moved], centres[moved], flat[moved])
+        added.actors["relocation"] = add_mesh(plotter, added.meshes["relocation"], scalars="colour", rgb=True,
+                                              line_width=2, lighting=False, show_scalar_bar=False)
     if scalar_bar and values.size:
         title = "probes: radiance E/pi, W/(sr·m²)" if quantity == "radiance" else "probes: irradiance, W/m²"
         added.scalar_bar = add_tone_bar(plotter, title, values, exposure, tonemap)
     return added
+
+
+def _relocation_lines(starts, ends, flat):
+    """One segment per relocated probe, from its grid point to where it stands (cell arrays
+    ``colour`` uint8, ``probe`` flat index)."""
+    import pyvista as pv
+
+    pts = np.stack([starts, ends], axis=1).reshape(-1, 3)
+    idx = np.arange(len(pts)).reshape(-1, 2)
+    lines = pv.PolyData(pts, lines=np.column_stack([np.full(len(idx), 2), idx]).reshape(-1))
+    lines.cell_data["colour"] = np.tile(np.round(np.array(RELOCATED_YELLOW) * 255).astype(np.uint8), (len(idx), 1))
+    lines.cell_data["probe"] = np.asarray(flat, np.int64)
+    return lines
 
 
 def _invalid_marks(centres, radius, flat, wireframe: bool):
