@@ -82,3 +82,22 @@ def test_unity_constant_sky_is_the_ambient_colour(tmp_path):
         s = np.array(json.load(f)["probes"][0]["sh"]).reshape(3, 9)
     np.testing.assert_allclose(s[:, 0], L, rtol=1e-6)
     np.testing.assert_allclose(s[:, 1:], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("mirror", ["z", "x"])
+def test_unity_relocated_probes_say_where_they_were_captured(mirror, rng, tmp_path):
+    # Positions stay the grid's (what the probes are interpolated over); a probe the bake moved
+    # also carries captured_at, its moved position in Unity's frame.
+    base = positive_volume(rng, (3, 2, 4))
+    r = np.zeros(base.grid.shape + (3,))
+    r[1, 0, 2] = 0.3 * base.grid.spacing
+    vol = ProbeVolume(base.coeffs, base.grid.bounds_min, base.grid.bounds_max, base.validity, relocation=r)
+    export(vol, "unity", tmp_path / "p.json", mirror=mirror)
+    with open(tmp_path / "p.json") as f:
+        probes = json.load(f)["probes"]
+    frame = UNITY_FRAMES[mirror]
+    moved = [p for p in probes if "captured_at" in p]
+    assert [p["index"] for p in moved] == [[2, 0, 1]]
+    grid_point = vol.grid.positions()[1, 0, 2]
+    np.testing.assert_allclose(moved[0]["position"], frame @ grid_point, atol=1e-12)
+    np.testing.assert_allclose(moved[0]["captured_at"], frame @ (grid_point + r[1, 0, 2]), atol=1e-6)

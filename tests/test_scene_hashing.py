@@ -40,7 +40,8 @@ def record_before_textures(scene) -> str:
     if sky.image is not None:
         put("sky_image", arr(sky.image.shape, np.int64) + arr(sky.image, np.float32))
     put("grid", json.dumps(scene.grid.to_dict(), sort_keys=True).encode())
-    put("bake", json.dumps(dict(scene.bake), sort_keys=True).encode())
+    # The [bake] table as it was then: relocate (default true) did not exist.
+    put("bake", json.dumps({k: v for k, v in dict(scene.bake).items() if k != "relocate"}, sort_keys=True).encode())
     return h.hexdigest()
 
 
@@ -65,7 +66,7 @@ def test_content_hash_follows_content_not_path(tmp_path):
     renamed = load_quiet(write_scene(tmp_path, body.replace('"white"', '"blanc"'), name="r.toml"))
     assert renamed.content_hash == a.content_hash, "material names are not content"
     for change in (body.replace("0.5, 0.5, 0.5", "0.5, 0.5, 0.6"), body.replace("dims = [2, 2, 2]", "dims = [2, 2, 3]"),
-                   body + "[bake]\nbounces = 1\n", body + "[sky]\nradiance = 0.1\n",
+                   body + "[bake]\nbounces = 1\n", body + "[bake]\nrelocate = false\n", body + "[sky]\nradiance = 0.1\n",
                    body + '[[light]]\ntype = "point"\nposition = [0, 0, 0]\nintensity = 1\n',
                    body.replace('material = "white"\n', 'material = "white"\ntranslate = [0, 1e-3, 0]\n')):
         c = load_quiet(write_scene(tmp_path, change, name="c.toml"))

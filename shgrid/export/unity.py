@@ -64,12 +64,17 @@ def unity_doc(volume, layer: str, mirror: str) -> dict:
     m = unity_mirror(mirror)
     coeffs = unity_coefficients(volume.layer(layer), mirror).reshape(-1, 27)
     pos = g.positions().reshape(-1, 3) @ m.T
+    at = volume.probe_positions() @ m.T         # where relocated probes were captured
+    moved = volume.relocated
     val = volume.validity.reshape(-1)
     probes = []
     for flat in range(g.count):
         i, j, k = flat % nx, (flat // nx) % ny, flat // (nx * ny)
-        probes.append({"index": [i, j, k], "position": json_floats(pos[flat]), "validity": float(val[flat]),
-                       "sh": json_floats(coeffs[flat])})
+        probe = {"index": [i, j, k], "position": json_floats(pos[flat]), "validity": float(val[flat]),
+                 "sh": json_floats(coeffs[flat])}
+        if moved[flat]:
+            probe["captured_at"] = json_floats(at[flat])
+        probes.append(probe)
     lo, hi = np.array(g.bounds_min), np.array(g.bounds_max)
     corners = np.stack([lo, hi]) @ m.T
     return {

@@ -9,7 +9,8 @@ scene that is moved or renamed keeps its hash.
 
 The record of a material without textures, alpha or double-sidedness, and of a scene without UVs
 or vertex colours, is the one shgrid wrote before it read textures: such scenes keep their hashes
-(and baked volumes the hash in their metadata).
+(and baked volumes the hash in their metadata). Likewise ``[bake] relocate`` is hashed only when
+false: a scene that does not turn it off keeps the hash it had before the setting existed.
 """
 
 from __future__ import annotations
@@ -77,5 +78,8 @@ def content_hash(scene) -> str:
     if sky.image is not None:
         put("sky_image", _arr(sky.image.shape, np.int64) + _arr(sky.image, np.float32))
     put("grid", json.dumps(scene.grid.to_dict(), sort_keys=True).encode())
-    put("bake", json.dumps(dict(scene.bake), sort_keys=True).encode())
+    bake = dict(scene.bake)
+    if bake.get("relocate") is True:   # the default: hashed as before the setting existed
+        del bake["relocate"]
+    put("bake", json.dumps(bake, sort_keys=True).encode())
     return h.hexdigest()
