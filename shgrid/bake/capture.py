@@ -55,7 +55,7 @@ class CaptureLaunch:
     eps: float              # const float eps                     the tracer's epsilon
     seed: int               # const uint seed
     grid: KernelGrid        # lx, ly, lz, hx, hy, hz, gnx, gny, gnz, normal_offset
-    offsets: object         # __global const float *probe_offsets (N, 3) relocation of every probe (a dummy without)
+    probe_offsets: object   # __global const float *probe_offsets (N, 3) relocation of every probe (a dummy without)
     relocated: int          # const int relocated
     out_total: object       # __global float *out_total           (B, 6 S², 3)
     out_indirect: object    # __global float *out_indirect        (B, 6 S², 3)
@@ -72,7 +72,7 @@ class CaptureLaunch:
                         self.lights, np.int32(self.n_lights), self.sky, np.int32(self.sky_black),
                         *self.materials, self.probes, np.int32(self.n_probes), np.int32(self.probe_base),
                         np.float32(self.eps), np.uint32(self.seed),
-                        *self.grid.kernel_args(), self.offsets, np.int32(self.relocated),
+                        *self.grid.kernel_args(), self.probe_offsets, np.int32(self.relocated),
                         self.out_total, self.out_indirect, self.out_t, self.out_code, self.out_mask,
                         *(() if self.out_shade is None else (self.out_shade,)),
                         *(() if self.out_len is None else (self.out_len,)))
@@ -133,8 +133,8 @@ def capture_brick(scene, s: BakeSettings, b0: int, b1: int, direct: bool, wanted
         materials=tuple(lighting.tracer.material_args()),
         probes=cl.to_device(np.ascontiguousarray(ctx.positions[b0:b1], np.float32)), n_probes=n, probe_base=b0,
         eps=lighting.tracer.epsilon, seed=s.seed, grid=ctx.kernel_grid,
-        offsets=cl.to_device(np.zeros(3, np.float32) if ctx.offsets is None
-                             else np.ascontiguousarray(ctx.offsets, np.float32)),
+        probe_offsets=cl.to_device(np.zeros(3, np.float32) if ctx.offsets is None
+                                   else np.ascontiguousarray(ctx.offsets, np.float32)),
         relocated=int(ctx.offsets is not None),
         out_total=out_bufs[0], out_indirect=out_bufs[1], out_t=out_bufs[2], out_code=out_bufs[3],
         out_mask=out_bufs[4], out_shade=out_bufs[5] if shaded else None,

@@ -38,7 +38,7 @@ class QueryArgs:
     visibility: object     # buffer: (nprobes, O*O, 2) float32 (one dummy map without the layer)
     vis_size: int          # O
     leak_mode: int         # index in LEAK_MODES
-    offsets: object        # buffer: (nprobes, 3) float32 relocation offsets (one dummy without the layer)
+    probe_offsets: object  # buffer: (nprobes, 3) float32 relocation offsets (one dummy without the layer)
     relocated: bool        # the volume has a relocation layer
     positions: object      # buffer: (n, 3) float32
     normals: object        # buffer: (n, 3) float32
@@ -53,7 +53,7 @@ class QueryArgs:
     def values(self) -> list:
         g = self.grid
         return [self.records, self.nearest, self.visibility, np.int32(self.vis_size), np.int32(self.leak_mode),
-                self.offsets, np.int32(bool(self.relocated)),
+                self.probe_offsets, np.int32(bool(self.relocated)),
                 self.positions, self.normals, self.out, self.outside,
                 *(np.float32(v) for v in g.bounds_min), *(np.float32(v) for v in g.bounds_max),
                 *(np.int32(d) for d in g.dims), np.float32(self.normal_offset),
@@ -160,7 +160,7 @@ def run_kernel(volume, positions: np.ndarray, normals: np.ndarray, options: Quer
     base = QueryArgs(records=cl.to_device(records), nearest=cl.to_device(volume.nearest_valid),
                      visibility=cl.to_device(vis), vis_size=math.isqrt(vis.shape[-2]),
                      leak_mode=LEAK_MODES.index(options.leak),
-                     offsets=cl.to_device(np.zeros(3, np.float32) if volume.relocation is None
+                     probe_offsets=cl.to_device(np.zeros(3, np.float32) if volume.relocation is None
                                           else np.ascontiguousarray(volume.relocation, np.float32)),
                      relocated=volume.relocation is not None, positions=None, normals=None, out=None,
                      outside=obuf, grid=volume.grid, normal_offset=options.normal_offset, sigma=options.sigma,
