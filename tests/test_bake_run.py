@@ -130,6 +130,7 @@ def test_cli_bake_then_query(tmp_path, capsys):
     vol = ProbeVolume.load(out)
     meta = vol.meta
     assert meta["scene"] == "furnace" and meta["bounces_reached"] == 2 and meta["settings"]["face_size"] == 8
+    assert meta["settings"]["relocate"] is True and meta["relocated_probes"] == 0
     assert len(meta["scene_hash"]) == 64 and "capture" in meta["seconds"]
     cube = (tmp_path / "probe_1_0_1.exr")
     assert cube.exists() and len(list(tmp_path.glob("probe_*.exr"))) == 1
@@ -248,3 +249,31 @@ def test_gltf_that_emits_nothing_warns_and_the_wrapping_it_suggests_works(tmp_pa
                       RunOptions(brick_probes=None))
     assert vol.coeffs[..., 0, :].max() > 0, "the sky lights the probes"
     assert [m.name for m in scene.materials] == ["level.glb/grey"], "the glTF's own material is kept"
+
+
+def test_cli_no_relocate(tmp_path, capsys):
+    # --no-relocate: a probe inside a closed box stays there (invalid), recorded in the settings.
+    scene = write_scene(tmp_path, """
+[[material]]
+name = "grey"
+albedo = [0.5, 0.5, 0.5]
+[[object]]
+shape = "box"
+min = [0.9, -0.1, -0.1]
+max = [1.1, 0.1, 0.1]
+material = "grey"
+[sky]
+radiance = [1, 1, 1]
+[grid]
+min = [0, 0, 0]
+max = [1, 0, 0]
+dims = [2, 1, 1]
+""")
+    for flag, invalid, moved in (([], 0, 1), (["--no-relocate"], 1, 0)):
+        out = tmp_path / "v.exr"
+        assert cli.main(["bake", str(scene), "-o", str(out), "--face-size", "4", "--bounces", "1", "--force",
+                         *flag]) == 0
+        assert f"2 probes, {invalid} invalid, {moved} relocated" in capsys.readouterr().out
+        vol = ProbeVolume.load(out)
+        assert vol.meta["settings"]["relocate"] == (not flag) and vol.meta["relocated_probes"] == moved
+        assert (vol.relocation is None) == bool(flag)
