@@ -37,7 +37,10 @@ BACKFACE_LIMIT = 0.0    # a probe seeing a larger fraction of back faces is move
 # validation/README.md), since queries keep the grid point's weight.
 CLEARANCE = 0.01
 MAX_SHIFT = 0.45        # candidates lie within ± this × the spacing of the grid point, per axis
-CANDIDATES = 7          # candidate positions per axis, odd (the grid point is the middle one)
+# Candidate positions per axis, odd (the grid point is the middle one): 125 candidates of 96 rays
+# per moved probe. 7 per axis (343, 2.7 times the rays) scored the same on the Cornell box
+# (median 7.31 % / p90 31.5 % against 7.30 / 31.3).
+CANDIDATES = 5
 BATCH_PROBES = 512      # probes whose candidates are traced in one go: bounded memory
 
 
