@@ -41,7 +41,7 @@ MAX_SHIFT = 0.45        # candidates lie within ± this × the spacing of the gr
 # per moved probe. 7 per axis (343, 2.7 times the rays) scored the same on the Cornell box
 # (median 7.31 % / p90 31.5 % against 7.30 / 31.3).
 CANDIDATES = 5
-BATCH_PROBES = 512      # probes whose candidates are traced in one go: bounded memory
+BATCH_POINTS = 8192     # points (probes or candidates) traced in one go: 786k rays, bounded memory
 
 
 def _single_sided_back(scene, hits) -> np.ndarray:
@@ -74,16 +74,18 @@ def probe_tests(scene, tracer, positions, directions=None):
     """
     d = fibonacci_directions(TEST_RAYS) if directions is None else np.asarray(directions, np.float64)
     p = np.asarray(positions, np.float64).reshape(-1, 3)
-    if len(p) == 0 or not int(scene.triangle_count):
-        return np.zeros(len(p)), np.full(len(p), np.inf)
-    o = np.repeat(p, len(d), axis=0)
-    dirs = np.tile(d, (len(p), 1))
-    hits = tracer.closest(o, dirs)
-    back_ray = _single_sided_back(scene, hits)
-    back = back_ray.reshape(len(p), len(d))
-    front = (hits.hit & ~back_ray).reshape(len(p), len(d))
-    t = np.where(front, hits.t.reshape(len(p), len(d)).astype(np.float64), np.inf)
-    return back.mean(axis=1), t.min(axis=1)
+    backface, clearance = np.zeros(len(p)), np.full(len(p), np.inf)
+    if not int(scene.triangle_count):
+        return backface, clearance
+    for s in range(0, len(p), BATCH_POINTS):
+        q = p[s:s + BATCH_POINTS]
+        hits = tracer.closest(np.repeat(q, len(d), axis=0), np.tile(d, (len(q), 1)))
+        back_ray = _single_sided_back(scene, hits)
+        front = (hits.hit & ~back_ray).reshape(len(q), len(d))
+        t = np.where(front, hits.t.reshape(len(q), len(d)).astype(np.float64), np.inf)
+        backface[s:s + len(q)] = back_ray.reshape(len(q), len(d)).mean(axis=1)
+        clearance[s:s + len(q)] = t.min(axis=1)
+    return backface, clearance
 
 
 def candidate_offsets(spacing) -> np.ndarray:
@@ -132,8 +134,9 @@ def relocate_probes(scene, tracer, grid, positions=None):
         return offsets
     cand = candidate_offsets(grid.spacing)
     dist = np.linalg.norm(cand, axis=1)
-    for s in range(0, len(move), BATCH_PROBES):
-        idx = move[s:s + BATCH_PROBES]
+    per_batch = max(1, BATCH_POINTS // len(cand))
+    for s in range(0, len(move), per_batch):
+        idx = move[s:s + per_batch]
         pts = (p[idx, None, :] + cand[None, :, :]).reshape(-1, 3)
         b, c = probe_tests(scene, tracer, pts, d)
         b = b.reshape(len(idx), -1)
