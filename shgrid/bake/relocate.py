@@ -89,8 +89,8 @@ def probe_tests(scene, tracer, positions, directions=None):
 
 
 def candidate_offsets(spacing) -> np.ndarray:
-    """(C, 3) offsets of the candidate lattice in metres, in lattice order (z, then y, then x slowest
-    last); flat axes (spacing 0) are not moved along."""
+    """(C, 3) offsets of the candidate lattice in metres, in lattice order (x fastest, z slowest);
+    flat axes (spacing 0) are not moved along."""
     half = CANDIDATES // 2
     steps = MAX_SHIFT * np.arange(-half, half + 1) / half     # the grid point itself exactly 0
     axes = [steps * s if s > 0 else np.zeros(1) for s in np.asarray(spacing, np.float64)]
