@@ -28,6 +28,18 @@ With ``--ideal`` two reference figures are added, both from Mitsuba's own conver
   like the bake's volume. What a perfect bake of this grid would score.
 - ``per-point order 2``: the same projection at each query point itself, E from its own 9
   coefficients: the error of order-2 SH alone, without interpolation between probes.
+
+Where the error is (a second table, and ``breakdown`` in ``--json``), for the volume given:
+
+- ``near surfaces`` / ``free space``: the points within ``--near`` (default half the smallest
+  probe spacing) of a triangle, and the others (exact point-to-triangle distance, brute force);
+- ``direct part`` / ``indirect part``: |ΔE| of each part over the point's whole E. The truth's
+  direct part is shgrid's own exact direct light at the point (lights, emitters and sky with
+  shadow rays, ``direct="exact"`` with :data:`SPLIT_SAMPLES` samples), its indirect part Mitsuba's E
+  minus that; the volume's indirect part is its ``indirect.`` layer (queried like the volume),
+  its direct part its E minus that. Needs the scene (``--scene`` or the truth's) and the layer;
+- ``order-2 floor`` (with ``--ideal``): the per-point order-2 probes' error over the same
+  points, and what share of the bake's median and p90 it is: what no probe grid can remove.
 """
 
 from __future__ import annotations
@@ -48,6 +60,7 @@ from shgrid.core.errors import ShgridError
 from shgrid.core.grid import Grid
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])
+SPLIT_SAMPLES = 1024  # emitter and sky samples per point of the truth's direct part (breakdown)
 TINY = 1e-12  # W/m²: a truth this dark cannot carry a relative error; such points are left out
 
 
@@ -85,6 +98,115 @@ def errors(e_est, truth: dict) -> dict:
     }
 
 
+def subset(truth: dict, keep) -> dict:
+    """The truth at the points ``keep`` (bool (N,)), for :func:`errors`."""
+    return {**truth, **{k: np.asarray(truth[k])[keep] for k in ("positions", "normals", "E", "stderr")}}
+
+
+def point_triangle_distance(points, triangles, chunk: int = 1 << 20) -> np.ndarray:
+    """Exact distance (N,) from each point (N, 3) to the nearest of the triangles (T, 3, 3), brute force."""
+    p = np.asarray(points, np.float64)
+    tri = np.asarray(triangles, np.float64).reshape(-1, 3, 3)
+    out = np.full(len(p), np.inf)
+    if not len(tri):
+        return out
+
+    def seg(q, a, b):   # (n, t) distance from q (n, 1, 3) to segments a..b (1, t, 3)
+        ab = b - a
+        t = np.clip(np.einsum("ntk,ntk->nt", q - a, np.broadcast_to(ab, (len(q),) + ab.shape[1:])) /
+                    np.maximum(np.einsum("ntk,ntk->nt", ab, ab), 1e-300), 0.0, 1.0)
+        return np.linalg.norm(q - (a + t[..., None] * ab), axis=-1)
+
+    a, b, c = tri[None, :, 0], tri[None, :, 1], tri[None, :, 2]
+    n = np.cross(b - a, c - a)
+    area2 = np.linalg.norm(n, axis=-1)
+    unit = n / np.maximum(area2, 1e-300)[..., None]
+    step = max(1, chunk // len(tri))
+    for s in range(0, len(p), step):
+        q = p[s:s + step, None, :]
+        h = np.einsum("ntk,ntk->nt", q - a, np.broadcast_to(unit, (len(q),) + unit.shape[1:]))
+        foot = q - h[..., None] * unit
+        # Inside when the foot is on the inner side of every edge (same sign as the normal).
+        inside = area2 > 0
+        for u, v in ((a, b), (b, c), (c, a)):
+            inside = inside & (np.einsum("ntk,ntk->nt", np.cross(v - u, foot - u), np.broadcast_to(n, foot.shape)) >= 0)
+        d = np.where(inside, np.abs(h), np.inf)
+        d = np.minimum(d, np.minimum(seg(q, a, b), np.minimum(seg(q, b, c), seg(q, c, a))))
+        out[s:s + step] = d.min(axis=1)
+    return out
+
+
+def exact_direct(scene, truth: dict) -> np.ndarray:
+    """shgrid's exact direct irradiance (N, 3) at the truth's points: lights, emitters and sky."""
+    import shgrid
+
+    g = scene.grid
+    zero = np.zeros(g.shape + (9, 3), np.float32)
+    vol = shgrid.ProbeVolume(zero, g.bounds_min, g.bounds_max, indirect=zero)
+    return np.asarray(vol.irradiance(truth["positions"], truth["normals"], direct="exact", scene=scene,
+                                     direct_samples=SPLIT_SAMPLES, leak="validity"), np.float64)
+
+
+def breakdown(vol, truth: dict, args, e_vol, scene=None, e_floor=None) -> dict:
+    """Where the volume's error is: near surfaces vs free space, direct vs indirect, the order-2 floor."""
+    spacing = vol.grid.spacing[vol.grid.spacing > 0]
+    near_d = args.near if args.near is not None else (0.5 * float(spacing.min()) if spacing.size else 0.0)
+    out = {"near_distance": near_d}
+    if scene is None:
+        scene = scene_for(truth, args)
+    dist = point_triangle_distance(truth["positions"], scene.triangles)
+    near = dist <= near_d
+    parts = {"all": np.ones(len(dist), bool), "near": near, "free": ~near}
+    for key, keep in parts.items():
+        f = errors(e_vol[keep], subset(truth, keep)) if keep.any() else None
+        if f is not None and e_floor is not None:
+            fl = errors(e_floor[keep], subset(truth, keep))
+            f["floor_median"], f["floor_p90"] = fl["median"], fl["p90"]
+        out[key] = f
+    if vol.indirect is not None:
+        e_true = np.asarray(truth["E"], np.float64)
+        y_true = e_true @ LUMA
+        ok = y_true > TINY
+        e_dir = exact_direct(scene, truth)
+        qargs = argparse.Namespace(**{**vars(args), "direct": None})
+        e_ind, _ = query(vol, truth, qargs, scene if args.leak == "trace" else None, layer="indirect")
+        d_dir = np.abs((e_vol - e_ind - e_dir) @ LUMA)[ok] / y_true[ok]
+        d_ind = np.abs((e_ind - (e_true - e_dir)) @ LUMA)[ok] / y_true[ok]
+        share = float(d_dir.sum() / max(d_dir.sum() + d_ind.sum(), 1e-300))
+        out["direct"] = {"points": int(ok.sum()), "median": float(np.median(d_dir)),
+                         "p90": float(np.percentile(d_dir, 90)), "share": share,
+                         "truth_share": float(np.median((e_dir @ LUMA)[ok] / y_true[ok]))}
+        out["indirect"] = {"points": int(ok.sum()), "median": float(np.median(d_ind)),
+                           "p90": float(np.percentile(d_ind, 90)), "share": 1.0 - share}
+    return out
+
+
+def format_breakdown(name: str, b: dict) -> list:
+    """The lines of the breakdown table."""
+    pct = lambda x: f"{100 * x:6.2f} %"   # noqa: E731
+    lines = [f"where the error is ({name}):",
+             f"  {'':36s} {'points':>6s} {'median':>8s} {'p90':>8s}"
+             + ("   order-2 floor median / p90 (share of the bake's)" if b["all"] and "floor_median" in b["all"] else "")]
+    d = b["near_distance"]
+    for key, label in (("all", "all points"), ("near", f"near surfaces (<= {d:.3g} m)"), ("free", "free space")):
+        f = b[key]
+        if f is None:
+            lines.append(f"  {label:36s} {0:6d}")
+            continue
+        row = f"  {label:36s} {f['points']:6d} {pct(f['median'])} {pct(f['p90'])}"
+        if "floor_median" in f:
+            row += (f"   {pct(f['floor_median'])} / {pct(f['floor_p90'])}  ({f['floor_median'] / f['median']:.0%} / "
+                    f"{f['floor_p90'] / f['p90']:.0%})")
+        lines.append(row)
+    for key, label in (("direct", "direct part  |dE_dir| / E"), ("indirect", "indirect part |dE_ind| / E")):
+        f = b.get(key)
+        if f is not None:
+            extra = f"   (truth's direct part: median {f['truth_share']:.0%} of E)" if key == "direct" else ""
+            lines.append(f"  {label:36s} {f['points']:6d} {pct(f['median'])} {pct(f['p90'])}   "
+                         f"{f['share']:.0%} of the summed error{extra}")
+    return lines
+
+
 def format_row(name: str, f: dict) -> str:
     r, g, b = (100 * x for x in f["mean_rgb"])
     return (f"{name:22s} median {100 * f['median']:6.2f} %   p90 {100 * f['p90']:6.2f} %   "
@@ -92,9 +214,9 @@ def format_row(name: str, f: dict) -> str:
             f"({f['points']} points, truth noise {100 * f['noise']:.2f} %)")
 
 
-def query(volume, truth: dict, args, scene=None):
+def query(volume, truth: dict, args, scene=None, layer=None):
     """E of a volume at the truth's points; only the query options given on the command line are passed."""
-    kw = {}
+    kw = {} if layer is None else {"layer": layer}
     if args.normal_offset is not None:
         kw["normal_offset"] = args.normal_offset
     if args.leak:
@@ -107,15 +229,20 @@ def query(volume, truth: dict, args, scene=None):
     return np.asarray(e, np.float64), outside
 
 
-def query_scene(truth: dict, args):
-    """The scene for leak="trace" / direct="exact" queries (None when neither is asked for)."""
-    if args.leak != "trace" and args.direct != "exact":
-        return None
+def scene_for(truth: dict, args):
+    """The scene of the truth (or ``--scene``)."""
     from mitsuba_truth import resolve_scene
 
     from shgrid.scene import load_scene
 
     return load_scene(args.scene or resolve_scene(truth["settings"]["scene"]))
+
+
+def query_scene(truth: dict, args):
+    """The scene for leak="trace" / direct="exact" queries (None when neither is asked for)."""
+    if args.leak != "trace" and args.direct != "exact":
+        return None
+    return scene_for(truth, args)
 
 
 def ideal_figures(truth_data: dict, args, log) -> list:
@@ -167,7 +294,7 @@ def ideal_figures(truth_data: dict, args, log) -> list:
     f = errors(e_pt, truth_data)
     f.update(seconds=round(time.time() - t1, 1))
     rows.append(("per-point order 2", f))
-    return rows
+    return rows, e_pt
 
 
 def main(argv=None) -> int:
@@ -190,6 +317,9 @@ def main(argv=None) -> int:
     ap.add_argument("--save-ideal", metavar="PATH", help="write the ideal grid as a probe volume (.exr or .npz)")
     ap.add_argument("--variant", default="llvm_ad_rgb")
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--near", type=float, metavar="D",
+                    help="points within D metres of a surface count as near (default half the smallest spacing)")
+    ap.add_argument("--no-breakdown", action="store_true", help="leave out the table of where the error is")
     ap.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     args = ap.parse_args(argv)
 
@@ -207,24 +337,32 @@ def main(argv=None) -> int:
         print(f"truth: {truth_path} ({s.get('scene_name')}, {len(truth['E'])} points, seed {s.get('seed')}, "
               f"min distance {s.get('min_distance', float('nan')):.3g} m)")
         rows = []
+        vol = e = scene = None
         if volume_path:
             import shgrid
 
             vol = shgrid.ProbeVolume.load(volume_path)
-            e, outside = query(vol, truth, args, query_scene(truth, args))
+            scene = query_scene(truth, args)
+            e, outside = query(vol, truth, args, scene)
             f = errors(e, truth)
             f["outside"] = outside
             rows.append((os.path.basename(volume_path), f))
             baked = vol.meta.get("scene_hash") or vol.meta.get("content_hash")
             if baked and baked != s.get("content_hash"):
                 log(f"warning: {volume_path} was baked from a scene with another content hash than the truth's")
+        e_floor = None
         if args.ideal:
-            rows += ideal_figures(truth, args, log)
+            more, e_floor = ideal_figures(truth, args, log)
+            rows += more
         for name, f in rows:
             print(format_row(name, f))
+        where = None
+        if vol is not None and not args.no_breakdown:
+            where = breakdown(vol, truth, args, e, scene, e_floor)
+            print("\n".join(format_breakdown(os.path.basename(volume_path), where)))
         if args.json:
             with open(args.json, "w") as fh:
-                json.dump({"truth": truth_path, "settings": s, "figures": dict(rows)}, fh, indent=1)
+                json.dump({"truth": truth_path, "settings": s, "figures": dict(rows), "breakdown": where}, fh, indent=1)
         return 0
     except ShgridError as e:
         print(f"error: {e}", file=sys.stderr)
