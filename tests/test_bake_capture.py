@@ -254,8 +254,10 @@ def test_bake_adds_the_delta_lights(tmp_path, bounces):
                                atol=RTOL_PROJECT * np.abs(m["indirect"]).max())
     assert (np.abs(m["indirect"]).max() > 0) == (bounces > 0)
     assert vol.validity.reshape(-1).tolist() == (m["backface"] <= s.backface_threshold).astype(float).tolist()
-    # The lights reach the other probes; the crate hides probe 0 from all of them.
-    assert np.abs(deltas[1:]).max() > 0.1 * scale and np.abs(deltas[0]).max() == 0
+    # The lights reach the other probes; the crate hides probe 0's grid point from all of them, and
+    # relocation moved the probe out to where they reach it too.
+    hidden = ref.delta_lights(scene, scene.grid.positions().reshape(-1, 3)[:1])
+    assert np.abs(deltas[1:]).max() > 0.1 * scale and np.abs(hidden).max() == 0 and np.abs(deltas[0]).max() > 0
 
 
 def test_mirror_direct_light_under_a_square_lamp(tmp_path):
