@@ -101,9 +101,13 @@ min = [0, 0, 0]
 max = [1, 0, 0]
 dims = [2, 1, 1]
 """))
-    vol, report = bake(scene, BakeSettings.from_scene(scene, face_size=8, bounces=1))
+    vol, report = bake(scene, BakeSettings.from_scene(scene, face_size=8, bounces=1, relocate=False))
     assert vol.validity.reshape(-1).tolist() == [1.0, 0.0]
-    assert report.invalid_probes == 1
+    assert report.invalid_probes == 1 and vol.relocation is None
+    # Relocation moves it out of the box (0.2 m wide; it may go 0.45 m): valid, and recorded.
+    vol, report = bake(scene, BakeSettings.from_scene(scene, face_size=8, bounces=1))
+    assert vol.validity.reshape(-1).tolist() == [1.0, 1.0] and report.relocated_probes == 1
+    assert not vol.relocation[0, 0, 0].any() and 0.1 < abs(vol.relocation[0, 0, 1, 0]) <= 0.45 + 1e-6
 
 
 def test_determinism_and_brick_size(furnace):
@@ -122,10 +126,11 @@ def test_cli_bake_then_query(tmp_path, capsys):
     out = tmp_path / "furnace.exr"
     assert cli.main(["bake", str(SCENES / "furnace.toml"), "-o", str(out), "--dims", "2", "2", "2",
                      "--face-size", "8", "--bounces", "2", "--save-cubemaps", str(tmp_path), "--probe", "1", "0", "1"]) == 0
-    assert "8 probes, 0 invalid, 2 bounce(s)" in capsys.readouterr().out
+    assert "8 probes, 0 invalid, 0 relocated, 2 bounce(s)" in capsys.readouterr().out
     vol = ProbeVolume.load(out)
     meta = vol.meta
     assert meta["scene"] == "furnace" and meta["bounces_reached"] == 2 and meta["settings"]["face_size"] == 8
+    assert meta["settings"]["relocate"] is True and meta["relocated_probes"] == 0
     assert len(meta["scene_hash"]) == 64 and "capture" in meta["seconds"]
     cube = (tmp_path / "probe_1_0_1.exr")
     assert cube.exists() and len(list(tmp_path.glob("probe_*.exr"))) == 1
@@ -244,3 +249,31 @@ def test_gltf_that_emits_nothing_warns_and_the_wrapping_it_suggests_works(tmp_pa
                       RunOptions(brick_probes=None))
     assert vol.coeffs[..., 0, :].max() > 0, "the sky lights the probes"
     assert [m.name for m in scene.materials] == ["level.glb/grey"], "the glTF's own material is kept"
+
+
+def test_cli_no_relocate(tmp_path, capsys):
+    # --no-relocate: a probe inside a closed box stays there (invalid), recorded in the settings.
+    scene = write_scene(tmp_path, """
+[[material]]
+name = "grey"
+albedo = [0.5, 0.5, 0.5]
+[[object]]
+shape = "box"
+min = [0.9, -0.1, -0.1]
+max = [1.1, 0.1, 0.1]
+material = "grey"
+[sky]
+radiance = [1, 1, 1]
+[grid]
+min = [0, 0, 0]
+max = [1, 0, 0]
+dims = [2, 1, 1]
+""")
+    for flag, invalid, moved in (([], 0, 1), (["--no-relocate"], 1, 0)):
+        out = tmp_path / "v.exr"
+        assert cli.main(["bake", str(scene), "-o", str(out), "--face-size", "4", "--bounces", "1", "--force",
+                         *flag]) == 0
+        assert f"2 probes, {invalid} invalid, {moved} relocated" in capsys.readouterr().out
+        vol = ProbeVolume.load(out)
+        assert vol.meta["settings"]["relocate"] == (not flag) and vol.meta["relocated_probes"] == moved
+        assert (vol.relocation is None) == bool(flag)
