@@ -9,7 +9,9 @@
  * (nprobes, O*O, 2) (unused unless leak_mode is visibility); positions, normals: (N, 3) (normals
  * normalised here); out: (N, 3);
  * outside: 2 counters, points outside the box and points with a bad position or normal (the host
- * then finds and names them). Host side: shgrid/volume/query.py (QueryArgs names these arguments);
+ * then finds and names them); order: (N,) the points in the order to visit them (query_order
+ * below), or unused when use_order is 0. Each point's result is computed alone, so the visiting
+ * order changes no bit of it. With VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments);
  * float64 mirror: shgrid/reference/query.py.
  */
 #include "leak.h"
@@ -18,13 +20,14 @@
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM missing: build through shgrid.core.cl (shgrid.volume.query.query_defines)"
 #endif
 
-__kernel void query(__global const float *restrict records,
+__kernel void query(__global const volume_record_t *restrict records,
                     __global const int *restrict nearest,
                     __global const float *restrict visibility, const int vis_size, const int leak_mode,
                     __global const float *restrict positions,
                     __global const float *restrict normals,
                     __global float *restrict out,
                     __global int *restrict outside,
+                    __global const int *restrict order, const int use_order,
                     const float lx, const float ly, const float lz,
                     const float hx, const float hy, const float hz,
                     const int nx, const int ny, const int nz,
@@ -59,7 +62,7 @@ __kernel void query(__global const float *restrict records,
         float4 a8;
         volume_blend_cell(records, nearest, g, &cell, use_extra ? extra : 0, leak_mode != LEAK_NONE,
                           &ar, &ag, &ab, &a8);
-        query_store(out, i, volume_irradiance(ar, ag, ab, a8, u[0], u[1], u[2], sigma1, sigma2), clamp_negative);
+        query_store(out, use_order ? order[i] : i, volume_irradiance(ar, ag, ab, a8, u[0], u[1], u[2], sigma1, sigma2), clamp_negative);
         cell = next;
         out_now = out_next;
         for (int k = 0; k < 3; ++k) {
@@ -69,4 +72,71 @@ __kernel void query(__global const float *restrict records,
     }
     if (bad)
         atomic_add(outside + 1, bad);
+}
+
+/* Reordering, so that points that share probes are blended one after the other and find them in
+ * cache (random points in a 64^3 volume otherwise miss it on every probe): a counting sort of the
+ * points by bucket, a block of bucket_cells^3 cells, stable within a bucket. query_buckets gives
+ * each point its bucket (from its position, clamped to the box) and counts the buckets of each of
+ * the ranges of `range` consecutive points; query_offsets turns the counts into the first slot
+ * of each (bucket, range) pair, buckets in flat order i + bnx (j + bny k), ranges in order;
+ * query_scatter puts each point's index in its slot. order is then the stable sort of the points
+ * by bucket (mirror: shgrid.reference.query.visiting_order). keys, order: (N,) int; counts:
+ * (ranges, bnx bny bnz) int. */
+__kernel void query_buckets(__global const float *restrict positions,
+                            const float lx, const float ly, const float lz,
+                            const float hx, const float hy, const float hz,
+                            const int nx, const int ny, const int nz,
+                            const int bucket_cells, const int bnx, const int bny, const int bnz,
+                            const int n, const int range,
+                            __global int *restrict keys, __global int *restrict counts)
+{
+    const int r = get_global_id(0);
+    const int nb = bnx * bny * bnz;
+    __global int *restrict c = counts + (size_t)r * nb;
+    for (int b = 0; b < nb; ++b)
+        c[b] = 0;
+    const int i0 = r * range, i1 = VS_MINI(i0 + range, n);
+    const float sx = nx > 1 ? (nx - 1) / (hx - lx) : 0.0f, sy = ny > 1 ? (ny - 1) / (hy - ly) : 0.0f;
+    const float sz = nz > 1 ? (nz - 1) / (hz - lz) : 0.0f;
+    for (int i = i0; i < i1; ++i) {
+        const int bx = (int)(VS_CLAMPF((positions[3 * i] - lx) * sx, 0.0f, (float)(nx - 1))) / bucket_cells;
+        const int by = (int)(VS_CLAMPF((positions[3 * i + 1] - ly) * sy, 0.0f, (float)(ny - 1))) / bucket_cells;
+        const int bz = (int)(VS_CLAMPF((positions[3 * i + 2] - lz) * sz, 0.0f, (float)(nz - 1))) / bucket_cells;
+        const int key = VS_MINI(bx, bnx - 1) + bnx * (VS_MINI(by, bny - 1) + bny * VS_MINI(bz, bnz - 1));
+        keys[i] = key;
+        ++c[key];
+    }
+}
+
+__kernel void query_offsets(__global int *restrict counts, const int buckets, const int ranges)
+{
+    if (get_global_id(0) != 0)
+        return;
+    int next = 0;
+    for (int b = 0; b < buckets; ++b)
+        for (int r = 0; r < ranges; ++r) {
+            const int count = counts[(size_t)r * buckets + b];
+            counts[(size_t)r * buckets + b] = next;
+            next += count;
+        }
+}
+
+__kernel void query_scatter(__global const int *restrict keys, __global int *restrict counts,
+                            const int buckets, const int n, const int range,
+                            __global const float *restrict positions, __global const float *restrict normals,
+                            __global int *restrict order, __global float *restrict sorted_positions,
+                            __global float *restrict sorted_normals)
+{
+    const int r = get_global_id(0);
+    __global int *restrict slot = counts + (size_t)r * buckets;
+    const int i1 = VS_MINI(r * range + range, n);
+    for (int i = r * range; i < i1; ++i) {
+        const int s = slot[keys[i]]++;
+        order[s] = i;
+        for (int k = 0; k < 3; ++k) {
+            sorted_positions[3 * s + k] = positions[3 * i + k];
+            sorted_normals[3 * s + k] = normals[3 * i + k];
+        }
+    }
 }

@@ -5,18 +5,20 @@
  * surfaces). Arguments as kernels/query.cl, then the scene (kernels/direct.h) and:
  * direct_exact: 1 = add direct light at the point (the records must then be the indirect layer);
  * seed: of the light samples, counter-based on (seed, point, sample); then the material buffers
- * (MAT_PARAMS, kernels/material.h): leak rays and shadow rays skip alpha holes.
+ * (MAT_PARAMS, kernels/material.h): leak rays and shadow rays skip alpha holes. Points are
+ * visited in `order` when use_order (kernels/query.cl); each keeps its index, hence its samples.
  */
 #include "direct.h"
 #include "leak.h"
 
-__kernel void query_scene(__global const float *restrict records,
+__kernel void query_scene(__global const volume_record_t *restrict records,
                           __global const int *restrict nearest,
                           __global const float *restrict visibility, const int vis_size, const int leak_mode,
                           __global const float *restrict positions,
                           __global const float *restrict normals,
                           __global float *restrict out,
                           __global int *restrict outside,
+                          __global const int *restrict order, const int use_order,
                           const float lx, const float ly, const float lz,
                           const float hx, const float hy, const float hz,
                           const int nx, const int ny, const int nz,
@@ -30,9 +32,10 @@ __kernel void query_scene(__global const float *restrict records,
                           __global const float *restrict sky, const int sky_black MAT_PARAMS,
                           const float eps, const int direct_exact, const uint seed)
 {
-    const int i = get_global_id(0);
-    if (i >= n)
+    const int slot = get_global_id(0);
+    if (slot >= n)
         return;
+    const int i = use_order ? order[slot] : slot;   /* the point's own index: its samples' seed too */
     float u[3], pt[3];
     if (!query_point(positions, normals, i, normal_offset, u, pt))
         atomic_inc(outside + 1);

@@ -12,7 +12,8 @@
  * Probe record: VOLUME_RECORD floats per probe, laid out by shgrid/volume/record.py (PROBE_RECORD)
  * and handed over as -D options: float8 runs of coefficients 0..7 at VOLUME_RECORD_RED, _GREEN and
  * _BLUE, and the float4 (R8, G8, B8, validity) at VOLUME_RECORD_TAIL; so the blend of 8 probes is 4
- * aligned vector loads and 4 FMAs per probe.
+ * aligned vector loads and 4 FMAs per probe. With VOLUME_RECORD_HALF defined the records are half
+ * floats, the same layout (64 bytes a probe: half the memory traffic), read with vload_half*.
  */
 #ifndef SHGRID_VOLUME_SAMPLE_H
 #define SHGRID_VOLUME_SAMPLE_H
@@ -23,6 +24,15 @@
 #if !defined(VOLUME_RECORD) || !defined(VOLUME_RECORD_RED) || !defined(VOLUME_RECORD_GREEN) || \
     !defined(VOLUME_RECORD_BLUE) || !defined(VOLUME_RECORD_TAIL)
 #error "kernels/volume_sample.h: VOLUME_RECORD* missing: build through shgrid.core.cl (shgrid.volume.record.kernel_defines)"
+#endif
+#ifdef VOLUME_RECORD_HALF
+typedef half volume_record_t;
+#define VS_LOAD8(rec, off) vload_half8(0, (rec) + (off))
+#define VS_LOAD4(rec, off) vload_half4(0, (rec) + (off))
+#else
+typedef float volume_record_t;
+#define VS_LOAD8(rec, off) (*(__global const float8 *)((rec) + (off)))
+#define VS_LOAD4(rec, off) (*(__global const float4 *)((rec) + (off)))
 #endif
 #define VS_MINI(a, b) ((a) < (b) ? (a) : (b))
 #define VS_MAXI(a, b) ((a) > (b) ? (a) : (b))
@@ -80,7 +90,7 @@ inline float3 volume_probe_position(const volume_grid g, int idx)
  * (leak control; NULL for none), renormalised. When no weight is left, the probe that `nearest`
  * names for the corner closest to p. Coefficients 0..7 of R, G, B in ar, ag, ab; (R8, G8, B8)
  * in a8. Returns the sum of weights before renormalisation. */
-inline float volume_blend_cell(__global const float *restrict records, __global const int *restrict nearest,
+inline float volume_blend_cell(__global const volume_record_t *restrict records, __global const int *restrict nearest,
                                const volume_grid g, const volume_cell *cell, const float *extra,
                                const int use_validity,
                                float8 *ar_out, float8 *ag_out, float8 *ab_out, float4 *a8_out)
@@ -89,14 +99,14 @@ inline float volume_blend_cell(__global const float *restrict records, __global 
     float4 a8 = 0.0f;   /* R8, G8, B8, sum of weights */
     #pragma unroll
     for (int corner = 0; corner < 8; ++corner) {
-        __global const float *rec = records + (size_t)cell->idx[corner] * VOLUME_RECORD;
-        const float4 tail = *(__global const float4 *)(rec + VOLUME_RECORD_TAIL);   /* R8 G8 B8 validity */
+        __global const volume_record_t *rec = records + (size_t)cell->idx[corner] * VOLUME_RECORD;
+        const float4 tail = VS_LOAD4(rec, VOLUME_RECORD_TAIL);   /* R8 G8 B8 validity */
         float w = cell->w[corner] * (use_validity ? tail.w : 1.0f);
         if (extra)
             w *= extra[corner];
-        ar += w * *(__global const float8 *)(rec + VOLUME_RECORD_RED);
-        ag += w * *(__global const float8 *)(rec + VOLUME_RECORD_GREEN);
-        ab += w * *(__global const float8 *)(rec + VOLUME_RECORD_BLUE);
+        ar += w * VS_LOAD8(rec, VOLUME_RECORD_RED);
+        ag += w * VS_LOAD8(rec, VOLUME_RECORD_GREEN);
+        ab += w * VS_LOAD8(rec, VOLUME_RECORD_BLUE);
         a8 += w * (float4)(tail.xyz, 1.0f);
     }
     const float wsum = a8.w;
@@ -107,11 +117,11 @@ inline float volume_blend_cell(__global const float *restrict records, __global 
         /* The corner nearest to the point (ties toward the upper corner, as in the reference). */
         const int rx = VS_MINI((int)(cell->gx + 0.5f), g.nx - 1), ry = VS_MINI((int)(cell->gy + 0.5f), g.ny - 1);
         const int rz = VS_MINI((int)(cell->gz + 0.5f), g.nz - 1);
-        __global const float *rec = records + (size_t)nearest[rx + g.nx * (ry + g.ny * rz)] * VOLUME_RECORD;
-        ar = *(__global const float8 *)(rec + VOLUME_RECORD_RED);
-        ag = *(__global const float8 *)(rec + VOLUME_RECORD_GREEN);
-        ab = *(__global const float8 *)(rec + VOLUME_RECORD_BLUE);
-        a8 = *(__global const float4 *)(rec + VOLUME_RECORD_TAIL);
+        __global const volume_record_t *rec = records + (size_t)nearest[rx + g.nx * (ry + g.ny * rz)] * VOLUME_RECORD;
+        ar = VS_LOAD8(rec, VOLUME_RECORD_RED);
+        ag = VS_LOAD8(rec, VOLUME_RECORD_GREEN);
+        ab = VS_LOAD8(rec, VOLUME_RECORD_BLUE);
+        a8 = VS_LOAD4(rec, VOLUME_RECORD_TAIL);
     }
     *ar_out = ar; *ag_out = ag; *ab_out = ab; *a8_out = a8;
     return wsum;
@@ -119,7 +129,7 @@ inline float volume_blend_cell(__global const float *restrict records, __global 
 
 /* Interpolated coefficients at p with validity (no further leak control); see volume_blend_cell.
  * Returns 1 when p lies outside the box (it is clamped). */
-inline int volume_blend(__global const float *restrict records, __global const int *restrict nearest,
+inline int volume_blend(__global const volume_record_t *restrict records, __global const int *restrict nearest,
                         const volume_grid g, float px, float py, float pz,
                         float8 *ar_out, float8 *ag_out, float8 *ab_out, float4 *a8_out)
 {

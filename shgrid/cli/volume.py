@@ -7,40 +7,9 @@ import numpy as np
 from ..core.errors import ShgridError
 from ..export import FORMATS as EXPORT_FORMATS, UNITY_MIRRORS
 from ..volume import LAYERS
+from ..volume.query import QUERY_CHUNK
 from .common import add_force, load_volume
 from .lookup import add_lookup_options, add_query_options, query_options
-
-
-def load_points(path) -> np.ndarray:
-    """Points for ``shgrid query``: .npy (N, 6) or .csv with header px,py,pz,nx,ny,nz → (N, 6) float64."""
-    from pathlib import Path
-
-    from ..core.fileio import load_array
-
-    suffix = Path(path).suffix.lower()
-    if suffix == ".csv":
-        try:
-            with open(path) as f:
-                header = f.readline().strip().replace(" ", "").split(",")
-        except FileNotFoundError:
-            raise ShgridError(f"{path}: no such file; check the path") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise ShgridError(f"{path}: cannot read the file ({e})") from None
-        want = ["px", "py", "pz", "nx", "ny", "nz"]
-        if header != want:
-            raise ShgridError(f"{path}: CSV header is {','.join(header)!r}, expected 'px,py,pz,nx,ny,nz'")
-        try:
-            pts = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=np.float64)
-        except ValueError as e:
-            raise ShgridError(f"{path}: not a table of numbers ({' '.join(str(e).split())[:120]})") from None
-    else:
-        pts = load_array(path, key="points", what="points")
-    if pts.ndim != 2 or pts.shape[1] != 6 or not np.issubdtype(pts.dtype, np.number):
-        raise ShgridError(
-            f"{path}: points have shape {pts.shape} and dtype {pts.dtype}, expected (N, 6) numbers: "
-            "px, py, pz, nx, ny, nz per row"
-        )
-    return pts.astype(np.float64, copy=False)
 
 
 def cmd_info(args) -> int:
@@ -74,22 +43,23 @@ def cmd_info(args) -> int:
 
 
 def cmd_query(args) -> int:
-    from ..core.fileio import check_output_path, save_arrays
+    import dataclasses
+
+    from ..core.fileio import check_output_path
+    from ..volume.query_stream import query_file
 
     check_output_path(args.output, (".npy", ".csv"))
+    if args.chunk < 1:
+        raise ShgridError(f"--chunk must be at least 1 point, got {args.chunk}")
     albedo = None if args.albedo is None else tuple(args.albedo)
     if args.quantity != "irradiance" and albedo is None:
         raise ShgridError(f"--quantity {args.quantity} needs --albedo R G B (the surface reflectance)")
-    options = query_options(args, args.quantity, albedo)
+    options = dataclasses.replace(query_options(args, args.quantity, albedo), half=args.half)
     vol = load_volume(args.volume)
-    pts = load_points(args.points)
-    try:
-        values, outside = vol.irradiance(pts[:, :3], pts[:, 3:], return_outside=True, options=options)
-    except ShgridError as e:
-        raise ShgridError(f"{args.points}: {e}") from None
-    save_arrays(args.output, values.astype(np.float32), args.quantity, columns=["r", "g", "b"])
+    count, outside = query_file(vol, args.points, args.output, options, chunk=args.chunk,
+                                reorder=not args.no_reorder, progress=True)
     note = f"; {outside} outside the volume, clamped to its box" if outside else ""
-    print(f"{args.output}: {args.quantity} at {len(pts)} points{note}")
+    print(f"{args.output}: {args.quantity} at {count} points{note}")
     return 0
 
 
@@ -152,12 +122,22 @@ def add_query(sub) -> None:
         help="irradiance at points from a probe volume",
         description="Trilinear interpolation of the 8 probes around each point (invalid probes left out), "
         "then the irradiance polynomial. POINTS is .npy (N, 6) = position, normal, or .csv with header "
-        "px,py,pz,nx,ny,nz; OUT is .npy (N, 3) float32 or .csv. Points outside the volume are clamped.",
+        "px,py,pz,nx,ny,nz; OUT is .npy (N, 3) float32 or .csv. Points outside the volume are clamped. "
+        "Any N: points are read, answered and written --chunk at a time (memory bounded by the chunk), "
+        "with a progress bar on a terminal.",
     )
     q.add_argument("volume", metavar="VOLUME")
     q.add_argument("points", metavar="POINTS")
     q.add_argument("-o", "--output", required=True, metavar="OUT")
     add_query_options(q)
+    q.add_argument("--half", action="store_true",
+                   help="probe records as half floats on the device: half the memory traffic, coefficients "
+                   "rounded to float16 (relative error <= 2^-11 each; docs/queries.md)")
+    q.add_argument("--chunk", type=int, default=QUERY_CHUNK, metavar="N",
+                   help=f"points read, answered and written at a time (default {QUERY_CHUNK})")
+    q.add_argument("--no-reorder", action="store_true",
+                   help="visit the points in the input's order (the default sorts each chunk by probe cell "
+                   "so neighbours share cached probes; the results are the same bits)")
     add_force(q)
     q.set_defaults(func=cmd_query)
 

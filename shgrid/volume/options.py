@@ -76,6 +76,9 @@ class QueryOptions:
         For ``leak="trace"`` and ``direct="exact"``.
     direct : {"volume", "exact"}; direct_samples : int; seed : int
         Exact direct light at the point, its samples per point and their seed.
+    half : bool
+        Probe records stored as half floats on the device: half the memory traffic, each value
+        rounded to float16 (relative error at most 2**-11; docs/queries.md bounds the result's).
 
     Examples
     --------
@@ -98,6 +101,7 @@ class QueryOptions:
     direct: str = "volume"
     direct_samples: int = DIRECT_SAMPLES
     seed: int = 0
+    half: bool = False
 
     def __post_init__(self):
         if self.quantity not in QUANTITIES:
@@ -128,6 +132,8 @@ class QueryOptions:
                 raise ShgridError(f"direct samples must be a whole number >= 1, got {self.direct_samples!r}")
         if self.layer not in LAYERS:
             raise ShgridError(f"unknown layer {self.layer!r}: use total or indirect")
+        if not isinstance(self.half, (bool, np.bool_)):
+            raise ShgridError(f"half must be True or False, got {self.half!r}")
 
     @classmethod
     def from_keywords(cls, options: QueryOptions | None = None, **keywords) -> QueryOptions:

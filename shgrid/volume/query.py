@@ -1,8 +1,11 @@
 """Irradiance queries of a probe volume: the host side of ``kernels/query.cl``.
 
 :func:`query_volume` checks the points, builds and resolves the :class:`~shgrid.volume.options.QueryOptions`,
-and runs the float64 mirror (:mod:`shgrid.reference.query`) or the kernels, in launches of at most
-:data:`QUERY_CHUNK` points; the quantity's albedo is applied last. Queries that trace the level
+and runs the float64 mirror (:mod:`shgrid.reference.query`) or the kernels, in chunks of
+:data:`QUERY_CHUNK` points (any input length, memory bounded by the chunk); the quantity's albedo is
+applied last. The kernels visit each chunk's points bucket by bucket (a counting sort in
+``kernels/query.cl``, :func:`query_order`) so that neighbours share cached probes, and write each
+result at its point's own index: the order of the input is kept, and no bit changes. Queries that trace the level
 (leak ``trace``, exact direct light) run ``kernels/query_scene.cl`` (:mod:`shgrid.volume.query_scene`,
 mirror :mod:`shgrid.reference.query_scene`) with the same arguments and then the scene's, the others
 ``query``.
@@ -16,6 +19,7 @@ import math
 import numpy as np
 
 from ..core import cl, sh
+from ..core.progress import progress as progress_bar
 from ..core.errors import ShgridError
 from ..core.grid import Grid
 from ..projection.irradiance import check_normals
@@ -24,8 +28,10 @@ from ..reference.query_scene import query_scene as reference_query_scene
 from . import query_scene, record
 from .options import LEAK_MODES, QueryOptions
 
-QUERY_CHUNK = 1 << 22  # points per kernel launch: bounded memory for any N
+QUERY_CHUNK = 1 << 20  # points per chunk: launch, reordering and streaming unit; bounded memory for any N
 QUERY_POINTS_PER_ITEM = 16  # consecutive points per work-item of kernels/query.cl (8: -20 %, 32, 64: no gain)
+BUCKET_POINTS = 1024  # reordering: buckets are made coarse enough for about this many points each, on average
+BUCKET_RANGES = 32  # reordering: ranges of consecutive points counted and scattered in parallel
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,7 +39,7 @@ class QueryArgs:
     """The arguments of ``query`` in kernels/query.cl, named, in the kernel's order (``query_scene``
     takes the same, then :class:`shgrid.volume.query_scene.SceneArgs`)."""
 
-    records: object        # buffer: (nprobes, 32) float32 probe records (shgrid.volume.record)
+    records: object        # buffer: (nprobes, 32) float32 probe records (float16 with half; shgrid.volume.record)
     nearest: object        # buffer: (nprobes,) int32 nearest valid probe
     visibility: object     # buffer: (nprobes, O*O, 2) float32 (one dummy map without the layer)
     vis_size: int          # O
@@ -42,6 +48,8 @@ class QueryArgs:
     normals: object        # buffer: (n, 3) float32
     out: object            # buffer: (n, 3) float32
     outside: object        # buffer: 2 int32, points outside the box and points with bad input
+    order: object          # buffer: (n,) int32 visiting order (query_order), or a dummy
+    use_order: bool
     grid: Grid             # lx ly lz, hx hy hz, nx ny nz
     normal_offset: float
     sigma: tuple           # sigma1, sigma2
@@ -51,35 +59,72 @@ class QueryArgs:
     def values(self) -> list:
         g = self.grid
         return [self.records, self.nearest, self.visibility, np.int32(self.vis_size), np.int32(self.leak_mode),
-                self.positions, self.normals, self.out, self.outside,
-                *(np.float32(v) for v in g.bounds_min), *(np.float32(v) for v in g.bounds_max),
-                *(np.int32(d) for d in g.dims), np.float32(self.normal_offset),
+                self.positions, self.normals, self.out, self.outside, self.order, np.int32(bool(self.use_order)),
+                *grid_values(g), np.float32(self.normal_offset),
                 np.float32(self.sigma[0]), np.float32(self.sigma[1]), np.int32(bool(self.clamp_negative)),
                 np.int32(self.n)]
 
 
-def query_defines() -> dict:
-    """The ``-D`` constants of kernels/query.cl."""
-    return {**sh.kernel_defines(), **record.kernel_defines(), "QUERY_POINTS_PER_ITEM": QUERY_POINTS_PER_ITEM}
+def grid_values(g: Grid) -> list:
+    """lx ly lz, hx hy hz (float32), nx ny nz (int32): the grid as the kernels take it."""
+    return [*(np.float32(v) for v in g.bounds_min), *(np.float32(v) for v in g.bounds_max),
+            *(np.int32(d) for d in g.dims)]
 
 
-def check_points(positions: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """Refuse non-finite positions and zero or non-finite normals, naming the first bad row;
-    returns the normals, made unit where float32 could not square them."""
+def query_defines(half: bool = False) -> dict:
+    """The ``-D`` constants of kernels/query.cl (``half``: float16 probe records)."""
+    return {**sh.kernel_defines(), **record.kernel_defines(half), "QUERY_POINTS_PER_ITEM": QUERY_POINTS_PER_ITEM}
+
+
+def bucket_layout(grid: Grid, count: int) -> tuple[int, tuple[int, int, int]]:
+    """The reordering's buckets for ``count`` points: cells per bucket edge and buckets per axis.
+
+    The smallest edge (in cells) that leaves about :data:`BUCKET_POINTS` points or more in a
+    bucket on average: a bucket's probes ((edge + 1)³ records) then serve all of its points from
+    cache, and the counts stay small.
+    """
+    cells = [max(d - 1, 1) for d in grid.dims]
+    edge = 1
+    while edge < max(cells):
+        buckets = math.prod(-(-c // edge) for c in cells)
+        if buckets * BUCKET_POINTS <= max(count, 1):
+            break
+        edge *= 2
+    return edge, tuple(-(-c // edge) for c in cells)
+
+
+def check_points(positions: np.ndarray, normals: np.ndarray, first_row: int = 0) -> np.ndarray:
+    """Refuse non-finite positions and zero or non-finite normals, naming the first bad row
+    (``first_row`` is the row number of the first given, for chunks of a longer input); returns
+    the normals, made unit where float32 could not square them."""
     p = positions
+    last = first_row + len(p) - 1
     with np.errstate(over="ignore", invalid="ignore"):
         bad = np.zeros(len(p), bool) if np.isfinite(p.sum()) else ~np.isfinite(p).all(axis=1)
     if bad.any():
         row = int(np.argmax(bad))
-        raise ShgridError(f"position at row {row} is not finite ({', '.join(map(repr, p[row].tolist()))}); "
-                          f"{int(bad.sum())} bad rows in all")
+        raise ShgridError(f"position at row {first_row + row} is not finite ({', '.join(map(repr, p[row].tolist()))}); "
+                          f"{int(bad.sum())} bad rows in rows {first_row}..{last}")
+    a = np.abs(np.asarray(normals, np.float64))
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(a).all(axis=1) | (a.max(axis=1, initial=0.0) == 0.0)
+    if bad.any():
+        row = int(np.argmax(bad))
+        kind = "non-finite" if not np.isfinite(a[row]).all() else "zero-length"
+        raise ShgridError(f"normal at index {first_row + row} is {kind} "
+                          f"({', '.join(repr(float(v)) for v in normals[row])}); {int(bad.sum())} bad in rows "
+                          f"{first_row}..{last}: every normal needs a finite, non-zero direction")
     return check_normals(normals)
 
 
 def query_volume(volume, positions, normals, options: QueryOptions | None = None, *, reference: bool = False,
-                 **keywords):
+                 out: np.ndarray | None = None, chunk: int = QUERY_CHUNK, reorder: bool = True,
+                 progress: bool = False, **keywords):
     """Irradiance (or radiosity, or exitant radiance) at points: ``ProbeVolume.irradiance`` without its
     ``return_outside``.
+
+    The points are read and answered in chunks of ``chunk``: any array (an ``np.memmap`` too) of
+    any length, with temporaries of a chunk's size; the results go into ``out`` as they come.
 
     Parameters
     ----------
@@ -89,87 +134,191 @@ def query_volume(volume, positions, normals, options: QueryOptions | None = None
         Or the same as ``keywords`` (not both).
     reference : bool
         The float64 mirror instead of the kernels.
+    out : ndarray, shape (N, 3), optional
+        Where the results go (e.g. ``np.lib.format.open_memmap``): float32 (float64 with
+        ``reference``), writeable.
+    chunk : int
+        Points per chunk.
+    reorder : bool
+        Visit each chunk's points bucket by bucket (:func:`query_order`): the same bits, faster
+        where neighbouring points are far apart in the input.
+    progress : bool
+        A progress bar (:func:`shgrid.core.progress.progress`) over the points.
 
     Returns
     -------
-    values : ndarray, shape (N, 3), float32 (float64 with ``reference``)
+    values : ndarray, shape (N, 3), float32 (float64 with ``reference``): ``out`` where given
     outside : int
         Points outside the box (clamped to it).
     """
-    p = np.asarray(positions)
+    p = positions if isinstance(positions, np.ndarray) else np.asarray(positions)
     if p.ndim != 2 or p.shape[1] != 3 or not np.issubdtype(p.dtype, np.number):
         raise ShgridError(f"positions have shape {p.shape}, expected (N, 3) numbers")
-    n = np.asarray(normals)
+    n = normals if isinstance(normals, np.ndarray) else np.asarray(normals)
     if n.shape[-1:] != (3,) or not np.issubdtype(n.dtype, np.number):
         raise ShgridError(f"normals have shape {n.shape} and dtype {n.dtype}, expected (..., 3) numbers")
     if n.shape != p.shape:
         raise ShgridError(f"normals have shape {n.shape}, positions {p.shape}: give one normal per position")
-    if reference:
-        n = check_points(p, n)
+    if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+        raise ShgridError(f"chunk must be a whole number of points >= 1, got {chunk!r}")
+    count = len(p)
+    dtype = np.float64 if reference else np.float32
+    if out is None:
+        out = np.empty((count, 3), dtype)
+    elif not (isinstance(out, np.ndarray) and out.shape == (count, 3) and out.dtype == dtype and out.flags.writeable):
+        raise ShgridError(f"out must be a writeable ({count}, 3) {np.dtype(dtype).name} array, got "
+                          f"{getattr(out, 'shape', None)} {getattr(out, 'dtype', type(out).__name__)}")
     opts = QueryOptions.from_keywords(options, **keywords)
-    factor = opts.albedo_factor(len(p))
+    factor = opts.albedo_factor(count)
     opts = opts.resolve(volume)
-    if reference:
-        if opts.exact_direct:
-            raise ShgridError("reference=True does not mirror direct='exact' (Monte-Carlo light sampling)")
-        args = (volume.layer(opts.source_layer), volume.validity, volume.nearest_valid, volume.grid, p, n)
-        if opts.leak == "trace":
-            e, outside = reference_query_scene(*args, opts.scene, opts.normal_offset, opts.sigma,
-                                               opts.clamp_negative)
+    if reference and opts.exact_direct:
+        raise ShgridError("reference=True does not mirror direct='exact' (Monte-Carlo light sampling)")
+    run = ReferenceQuery(volume, opts) if reference else KernelQuery(volume, opts, reorder, min(chunk, count))
+    bar = progress_bar(total=count, desc="query", unit="point", min_items=0) if progress else None
+    outside = 0
+    try:
+        for start in range(0, count, chunk):
+            stop = min(start + chunk, count)
+            outside += run(p[start:stop], n[start:stop], out[start:stop], start)
+            if factor is not None:
+                np.multiply(out[start:stop], factor if factor.ndim == 1 else factor[start:stop], out=out[start:stop])
+            if bar is not None:
+                bar.update(stop - start)
+    finally:
+        if bar is not None:
+            bar.close()
+    return out, outside
+
+
+class ReferenceQuery:
+    """The float64 mirror on one chunk at a time (:mod:`shgrid.reference.query`)."""
+
+    def __init__(self, volume, options: QueryOptions):
+        self.volume, self.options = volume, options
+        coeffs = volume.layer(options.source_layer)
+        if options.half:  # what the kernel reads: the float32 records rounded to float16
+            coeffs = np.asarray(coeffs, np.float32).astype(np.float16).astype(np.float64)
+        validity = volume.validity
+        if options.half:
+            validity = np.asarray(validity, np.float32).astype(np.float16).astype(np.float64)
+        self.coeffs, self.validity = coeffs, validity
+
+    def __call__(self, positions, normals, out, first_row: int) -> int:
+        o, v = self.options, self.volume
+        normals = check_points(positions, normals, first_row)
+        args = (self.coeffs, self.validity, v.nearest_valid, v.grid, positions, normals)
+        if o.leak == "trace":
+            e, outside = reference_query_scene(*args, o.scene, o.normal_offset, o.sigma, o.clamp_negative)
         else:
-            e, outside = reference_query(*args, opts.normal_offset, opts.sigma, opts.clamp_negative,
-                                         leak=opts.leak, visibility=volume.visibility)
-    else:
-        e, outside, bad = run_kernel(volume, p, n, opts)
+            e, outside = reference_query(*args, o.normal_offset, o.sigma, o.clamp_negative, leak=o.leak,
+                                         visibility=v.visibility)
+        out[...] = e
+        return outside
+
+
+class KernelQuery:
+    """The kernels on one chunk at a time, for resolved options (:meth:`QueryOptions.resolve`): the
+    volume's buffers made and the kernels built once, the reordering's arrays sized for ``chunk``."""
+
+    def __init__(self, volume, options: QueryOptions, reorder: bool = True, chunk: int = QUERY_CHUNK):
+        self.queue = cl.get_queue()
+        self.use_scene = query_scene.traces_scene(options)
+        if self.use_scene:
+            self.kern, self.scene_args = query_scene.scene_kernel(options)
+        else:
+            self.kern = cl.kernel("query.cl", "query", query_defines(options.half))
+            self.scene_args = []
+        vis = volume.visibility if volume.visibility is not None else np.zeros((1, 1, 1, 1, 2), np.float32)
+        self.outside = np.zeros(2, np.int32)  # points outside the box, points with bad input
+        self.outside_buf = cl.to_device(self.outside, write=True)
+        self.grid = volume.grid
+        self.reorder = bool(reorder) and chunk > 1
+        if self.reorder:
+            self.edge, self.bucket_dims = bucket_layout(volume.grid, chunk)
+            buckets = math.prod(self.bucket_dims)
+            self.counts = np.empty((BUCKET_RANGES, buckets), np.int32)
+            self.keys = np.empty(max(chunk, 1), np.int32)
+            self.order = np.empty(max(chunk, 1), np.int32)
+            self.sorted = np.empty((2, max(chunk, 1), 3), np.float32)  # positions, normals in visiting order
+            self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, self.sorted[0],
+                                                               self.sorted[1])]
+            self.order_kernels = [cl.kernel("query.cl", name, query_defines())
+                                  for name in ("query_buckets", "query_offsets", "query_scatter")]
+        dummy = cl.to_device(np.zeros(1, np.int32))
+        self.base = QueryArgs(records=cl.to_device(volume.records(options.source_layer, options.half)),
+                              nearest=cl.to_device(volume.nearest_valid), visibility=cl.to_device(vis),
+                              vis_size=math.isqrt(vis.shape[-2]), leak_mode=LEAK_MODES.index(options.leak),
+                              positions=None, normals=None, out=None, outside=self.outside_buf,
+                              order=self.bufs[2] if self.reorder else dummy, use_order=False, grid=volume.grid,
+                              normal_offset=options.normal_offset, sigma=options.sigma,
+                              clamp_negative=options.clamp_negative, n=0)
+
+    def __call__(self, positions, normals, out, first_row: int = 0) -> int:
+        """Irradiance at a chunk's points into ``out`` (float32); returns the points outside the box.
+        Bad input is named (its rows counted from ``first_row``)."""
+        e, outside, bad = self.run(positions, normals, out)
         if bad:
             # The kernel saw a bad row: name it, or (finite normals beyond float32's squares)
             # hand the kernel unit normals and run again.
-            n = check_points(p, n)
-            e, outside, _ = run_kernel(volume, p, n, opts)
-    if factor is not None:
-        e = (e * factor).astype(np.float64 if reference else np.float32)
-    return e, outside
+            e, outside, _ = self.run(positions, check_points(positions, normals, first_row), out)
+        return outside
 
-
-def run_kernel(volume, positions: np.ndarray, normals: np.ndarray, options: QueryOptions):
-    """Irradiance from the kernels for resolved options (:meth:`QueryOptions.resolve`), unchecked input.
-
-    Returns (E (N, 3) float32, points outside the box, points with a bad position or normal).
-    """
-    count = positions.shape[0]
-    out = np.empty((count, 3), dtype=np.float32)
-    if count == 0:
-        return out, 0, 0
-    records = volume.records(options.source_layer)
-    queue = cl.get_queue()
-    use_scene = query_scene.traces_scene(options)
-    if use_scene:
-        kern, scene_args = query_scene.scene_kernel(options)
-    else:
-        kern = cl.kernel("query.cl", "query", query_defines())
-        scene_args = []
-    vis = volume.visibility if volume.visibility is not None else np.zeros((1, 1, 1, 1, 2), np.float32)
-    outside = np.zeros(2, np.int32)  # points outside the box, points with bad input
-    obuf = cl.to_device(outside, write=True)
-    local = (64,) if cl.is_cpu() and not use_scene else ((1,) if cl.is_cpu() else None)
-    per_item = 1 if use_scene else QUERY_POINTS_PER_ITEM  # query.cl: points per work-item
-    base = QueryArgs(records=cl.to_device(records), nearest=cl.to_device(volume.nearest_valid),
-                     visibility=cl.to_device(vis), vis_size=math.isqrt(vis.shape[-2]),
-                     leak_mode=LEAK_MODES.index(options.leak), positions=None, normals=None, out=None,
-                     outside=obuf, grid=volume.grid, normal_offset=options.normal_offset, sigma=options.sigma,
-                     clamp_negative=options.clamp_negative, n=0)
-    for start in range(0, count, QUERY_CHUNK):
-        stop = min(start + QUERY_CHUNK, count)
-        m = stop - start
-        # Zero-copy where the caller's arrays already are float32 and contiguous.
-        pos = np.ascontiguousarray(positions[start:stop], dtype=np.float32)
-        nor = np.ascontiguousarray(normals[start:stop], dtype=np.float32)
-        dst = cl.to_device(out[start:stop], write=True)
-        args = dataclasses.replace(base, positions=cl.to_device(pos), normals=cl.to_device(nor), out=dst, n=m)
-        kern.set_args(*args.values(), *scene_args)
+    def run(self, positions, normals, out):
+        """(E (m, 3) float32 in ``out``, points outside the box, points with a bad position or normal)
+        for unchecked input."""
+        m = positions.shape[0]
+        if m == 0:
+            return out, 0, 0
+        self.outside[:] = 0
+        pos = np.ascontiguousarray(positions, dtype=np.float32)  # zero-copy where already float32, contiguous
+        nor = np.ascontiguousarray(normals, dtype=np.float32)
+        direct = out.flags.c_contiguous and out.dtype == np.float32
+        dst_host = out if direct else np.empty((m, 3), np.float32)
+        dst = cl.to_device(dst_host, write=True)
+        pbuf, nbuf = cl.to_device(pos), cl.to_device(nor)
+        use_order = self.reorder and m > 1
+        if use_order:  # the kernel reads the points sorted and writes each result at its own index
+            self.visit_order(pbuf, nbuf, m)
+            pbuf, nbuf = self.bufs[3], self.bufs[4]
+        args = dataclasses.replace(self.base, positions=pbuf, normals=nbuf, out=dst, use_order=use_order, n=m)
+        self.kern.set_args(*args.values(), *self.scene_args)
+        local = (64,) if cl.is_cpu() and not self.use_scene else ((1,) if cl.is_cpu() else None)
+        per_item = 1 if self.use_scene else QUERY_POINTS_PER_ITEM  # query.cl: points per work-item
         step = local[0] if local else 1
         items = -(-m // per_item)
-        cl.run(kern, queue, (-(-items // step) * step,), local)
-        cl.read_back(queue, dst, out[start:stop])
-    cl.read_back(queue, obuf, outside)
-    return out, int(outside[0]), int(outside[1])
+        cl.run(self.kern, self.queue, (-(-items // step) * step,), local)
+        cl.read_back(self.queue, dst, dst_host)
+        cl.read_back(self.queue, self.outside_buf, self.outside)
+        if not direct:
+            out[...] = dst_host
+        return out, int(self.outside[0]), int(self.outside[1])
+
+    def visit_order(self, positions_buf, normals_buf, m: int) -> None:
+        """Enqueue the counting sort of kernels/query.cl that fills ``self.order`` for m points, and
+        ``self.sorted`` with their positions and normals in that order."""
+        counts, keys, order, spos, snor = self.bufs
+        buckets_k, offsets_k, scatter_k = self.order_kernels
+        nb = math.prod(self.bucket_dims)
+        ranges = BUCKET_RANGES
+        span = -(-m // ranges)
+        buckets_k.set_args(positions_buf, *grid_values(self.grid), np.int32(self.edge),
+                           *(np.int32(b) for b in self.bucket_dims), np.int32(m), np.int32(span), keys, counts)
+        cl.run(buckets_k, self.queue, (ranges,), (1,))
+        offsets_k.set_args(counts, np.int32(nb), np.int32(ranges))
+        cl.run(offsets_k, self.queue, (1,), (1,))
+        scatter_k.set_args(keys, counts, np.int32(nb), np.int32(m), np.int32(span), positions_buf, normals_buf,
+                           order, spos, snor)
+        cl.run(scatter_k, self.queue, (ranges,), (1,))
+
+
+def query_order(volume, positions, chunk: int | None = None) -> np.ndarray:
+    """The order in which the kernel visits ``positions`` (one chunk's): kernels/query.cl's
+    counting sort, read back (mirror: :func:`shgrid.reference.query.visiting_order`)."""
+    p = np.ascontiguousarray(positions, dtype=np.float32).reshape(-1, 3)
+    m = len(p)
+    k = KernelQuery(volume, QueryOptions(leak="none").resolve(volume), True, chunk or max(m, 1))
+    if m < 2:
+        return np.arange(m, dtype=np.int32)
+    k.visit_order(cl.to_device(p), cl.to_device(np.zeros_like(p)), m)
+    cl.read_back(k.queue, k.bufs[2], k.order)
+    return k.order[:m].copy()

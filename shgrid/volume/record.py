@@ -10,7 +10,9 @@ Defined here once; the kernels get the layout as ``-D`` options (:func:`kernel_d
     float 27         validity                             /  (R8, G8, B8, validity)
     float 28 .. 31   zero (padding to 128 bytes)
 
-so the blend of a cell's 8 probes is 4 aligned vector loads and 4 FMAs per probe.
+so the blend of a cell's 8 probes is 4 aligned vector loads and 4 FMAs per probe. Half records
+(``half=True``, the query option ``half``) keep the layout in float16: 64 bytes a probe, one cache
+line, read with ``vload_half`` (``-DVOLUME_RECORD_HALF``).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import cl
+from ..core.errors import ShgridError
 
 PROBE_RECORD = np.dtype([
     ("red", "<f4", (8,)),
@@ -29,6 +32,7 @@ PROBE_RECORD = np.dtype([
 ])
 RECORD_FLOATS = PROBE_RECORD.itemsize // 4
 RECORD_ALIGN = 128  # bytes: aligned float8 loads need 32; 128 keeps every record within one pair of cache lines
+HALF_MAX = float(np.finfo(np.float16).max)  # 65504: larger coefficients have no half record
 
 
 def _offset(field: str) -> int:
@@ -43,9 +47,10 @@ assert all(_offset(f) % 8 == 0 for f in ("red", "green", "blue")) and _offset("l
 assert _offset("validity") == _offset("last") + 3
 
 
-def kernel_defines() -> dict[str, int]:
-    """The ``-D`` constants of the record layout (``kernels/volume_sample.h`` refuses to build without them)."""
-    return {
+def kernel_defines(half: bool = False) -> dict[str, int]:
+    """The ``-D`` constants of the record layout (``kernels/volume_sample.h`` refuses to build without
+    them); ``half``: records of float16 (:func:`probe_records` with ``half``)."""
+    return {**({"VOLUME_RECORD_HALF": 1} if half else {}),
         "VOLUME_RECORD": RECORD_FLOATS,
         "VOLUME_RECORD_RED": _offset("red"),
         "VOLUME_RECORD_GREEN": _offset("green"),
@@ -54,8 +59,8 @@ def kernel_defines() -> dict[str, int]:
     }
 
 
-def probe_records(coeffs, validity) -> np.ndarray:
-    """Probe records of a volume's layer, shape (nprobes, 32), float32, 128-byte aligned.
+def probe_records(coeffs, validity, half: bool = False) -> np.ndarray:
+    """Probe records of a volume's layer, shape (nprobes, 32), float32 (float16 with ``half``), 128-byte aligned.
 
     Parameters
     ----------
@@ -63,10 +68,13 @@ def probe_records(coeffs, validity) -> np.ndarray:
         Coefficients per probe, in flat probe order.
     validity : array_like, shape (...)
         Validity per probe, the same probes.
+    half : bool
+        Round every value to float16 (nearest): relative error at most 2**-11 each, absolute
+        2**-25 below 2**-14; refused where a coefficient exceeds :data:`HALF_MAX`.
 
     Returns
     -------
-    ndarray, shape (nprobes, 32), float32: each row one :data:`PROBE_RECORD`.
+    ndarray, shape (nprobes, 32), float32 (float16): each row one :data:`PROBE_RECORD` (its halves).
     """
     c = np.asarray(coeffs, np.float32).reshape(-1, 9, 3)
     out = cl.aligned_empty((c.shape[0], RECORD_FLOATS), np.float32, RECORD_ALIGN)
@@ -77,4 +85,12 @@ def probe_records(coeffs, validity) -> np.ndarray:
     rec["last"] = c[:, 8, :]
     rec["validity"] = np.asarray(validity, np.float32).reshape(-1)
     rec["padding"] = 0.0
-    return out
+    if not half:
+        return out
+    big = float(np.abs(out).max(initial=0.0))
+    if not big <= HALF_MAX:
+        raise ShgridError(f"half records: a coefficient of magnitude {big:.6g} exceeds float16's {HALF_MAX:.0f}; "
+                          "query without --half (half=False)")
+    halves = cl.aligned_empty(out.shape, np.float16, RECORD_ALIGN)
+    halves[...] = out
+    return halves

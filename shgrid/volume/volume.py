@@ -20,7 +20,7 @@ from . import fileformat
 from .arrays import INDIRECT, TOTAL, check_coeffs, check_validity, check_visibility, nearest_valid
 from .info import INFO_DIRECTIONS, volume_info
 from .options import DIRECT_SAMPLES, WINDOW_WIDTH, QueryOptions, default_normal_offset
-from .query import query_volume
+from .query import QUERY_CHUNK, query_volume
 from .record import probe_records
 
 
@@ -116,11 +116,13 @@ class ProbeVolume:
             return self.indirect
         raise ShgridError(f"unknown layer {name!r}: use total or indirect")
 
-    def records(self, name: str = TOTAL) -> np.ndarray:
-        """A layer as the query kernels read it (:func:`shgrid.volume.record.probe_records`), built once."""
-        if name not in self._records:
-            self._records[name] = probe_records(self.layer(name), self.validity)
-        return self._records[name]
+    def records(self, name: str = TOTAL, half: bool = False) -> np.ndarray:
+        """A layer as the query kernels read it (:func:`shgrid.volume.record.probe_records`; float16
+        with ``half``), built once."""
+        key = (name, bool(half))
+        if key not in self._records:
+            self._records[key] = probe_records(self.layer(name), self.validity, half=bool(half))
+        return self._records[key]
 
     # --- queries --------------------------------------------------------------------------
 
@@ -132,8 +134,10 @@ class ProbeVolume:
                    window: str = "none", window_width: float = WINDOW_WIDTH,
                    clamp_negative: bool = False, normal_offset: float | None = None,
                    layer: str = TOTAL, leak: str | None = None, scene=None, direct: str = "volume",
-                   direct_samples: int = DIRECT_SAMPLES, seed: int = 0,
-                   reference: bool = False, return_outside: bool = False, options: QueryOptions | None = None):
+                   direct_samples: int = DIRECT_SAMPLES, seed: int = 0, half: bool = False,
+                   reference: bool = False, return_outside: bool = False, options: QueryOptions | None = None,
+                   out: np.ndarray | None = None, chunk: int = QUERY_CHUNK, reorder: bool = True,
+                   progress: bool = False):
         """Irradiance (or radiosity, or exitant radiance) at points with normals.
 
         The options come as keywords or as one :class:`~shgrid.volume.options.QueryOptions`
@@ -177,22 +181,39 @@ class ProbeVolume:
             Emitter and sky samples per point for ``direct="exact"`` (each a shadow ray).
         seed : int
             Seed of those samples (the same inputs give the same bits).
+        half : bool
+            Probe records as half floats on the device: half the memory traffic, each coefficient
+            rounded to float16 (relative error at most 2**-11; the error in E is bounded in
+            docs/queries.md). The reference mirrors the rounding.
         reference : bool
             Run the float64 NumPy mirror instead of the kernel (not for ``direct="exact"``).
         return_outside : bool
             Also return the number of points that lay outside the box.
         options : QueryOptions, optional
-            All of the options above from ``quantity`` to ``seed`` at once.
+            All of the options above from ``quantity`` to ``half`` at once.
+        out : ndarray, shape (N, 3), optional
+            Where to write the results as they come, e.g. an ``np.lib.format.open_memmap``:
+            float32 (float64 with ``reference``). Returned.
+        chunk : int
+            Points read, answered and written at a time: temporaries stay of this size, so
+            ``positions`` and ``normals`` may be memory-mapped (``np.load(..., mmap_mode="r")``)
+            and of any length. ``shgrid query`` streams files this way (:mod:`shgrid.volume.query_stream`).
+        reorder : bool
+            Visit each chunk's points bucket by bucket so that neighbours share cached probes
+            (results in the input's order, bit for bit the same as without).
+        progress : bool
+            Show a progress bar on a terminal (``shgrid query`` does).
 
         Returns
         -------
         ndarray, shape (N, 3), float32 (float64 with ``reference=True``) [, int]
         """
         e, outside = query_volume(
-            self, positions, normals, options, reference=reference, quantity=quantity, albedo=albedo,
+            self, positions, normals, options, reference=reference, out=out, chunk=chunk, reorder=reorder,
+            progress=progress, quantity=quantity, albedo=albedo,
             window=window, window_width=window_width, clamp_negative=clamp_negative,
             normal_offset=normal_offset, layer=layer, leak=leak, scene=scene, direct=direct,
-            direct_samples=direct_samples, seed=seed)
+            direct_samples=direct_samples, seed=seed, half=half)
         return (e, outside) if return_outside else e
 
     # --- inspection and files -------------------------------------------------------------
