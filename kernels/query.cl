@@ -9,9 +9,10 @@
  * (nprobes, O*O, 2) (unused unless leak_mode is visibility); positions, normals: (N, 3) (normals
  * normalised here); out: (N, 3);
  * outside: 2 counters, points outside the box and points with a bad position or normal (the host
- * then finds and names them); order: (N,) the points in the order to visit them (query_order
- * below), or unused when use_order is 0. Each point's result is computed alone, so the visiting
- * order changes no bit of it. With VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments);
+ * then finds and names them); order: with use_order, positions and normals come sorted by
+ * query_scatter below and the result of point i goes to out[order[i]], its index in the input
+ * (unused when use_order is 0). Each point's result is computed alone, so the visiting order
+ * changes no bit of it. With VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments);
  * float64 mirror: shgrid/reference/query.py.
  */
 #include "leak.h"

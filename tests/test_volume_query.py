@@ -244,3 +244,138 @@ def test_cli_query_choices_are_the_modules(volume_file, tmp_path, capsys):
         assert cli.main(base + [flag, "nonsense"]) == 2
         err = capsys.readouterr().err
         assert "invalid choice: 'nonsense'" in err and all(repr(name) in err for name in names), err
+
+
+# --- reordering and half records --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("leak", ["none", "validity", "visibility"])
+@pytest.mark.parametrize("chunk", [1, 7, 1000, 5000])
+def test_reordered_query_gives_the_same_bits_in_the_input_order(leak, chunk, rng, monkeypatch):
+    import shgrid.volume.query as query_mod
+
+    monkeypatch.setattr(query_mod, "BUCKET_POINTS", 4)  # small buckets: this small volume gets several
+    vis = rng.uniform(0.5, 2.0, (3, 4, 5, 16, 2))
+    vol = random_volume(rng, visibility=vis)
+    p, n = random_points(rng, vol, 3001)
+    plain, oa = vol.irradiance(p, n, leak=leak, reorder=False, return_outside=True)
+    got, ob = vol.irradiance(p, n, leak=leak, chunk=chunk, return_outside=True)
+    assert oa == ob > 0
+    np.testing.assert_array_equal(got, plain)
+    # the visit really is out of order: the first chunk's points sorted by bucket
+    if chunk >= 1000:
+        order = query_mod.query_order(vol, p[:chunk])
+        assert not np.array_equal(order, np.arange(len(order)))
+
+
+@pytest.mark.parametrize("dims, count", [((5, 4, 3), 3000), ((65, 9, 2), 20000), ((1, 1, 1), 10), ((2, 1, 7), 500)])
+def test_visiting_order_matches_the_mirror(dims, count, rng):
+    from shgrid.reference.query import visiting_order
+    from shgrid.volume.query import bucket_layout, query_order
+
+    vol = random_volume(rng, dims=dims)
+    p, _ = random_points(rng, vol, count, margin=0.5)
+    p[3] = np.nan  # a bad point still gets a bucket
+    edge, bdims = bucket_layout(vol.grid, count)
+    order = query_order(vol, p)
+    np.testing.assert_array_equal(order, visiting_order(vol.grid, p, edge, bdims))
+    np.testing.assert_array_equal(np.sort(order), np.arange(count))
+
+
+def test_bucket_layout_keeps_buckets_full():
+    from shgrid.core.grid import Grid
+    from shgrid.volume.query import BUCKET_POINTS, bucket_layout
+
+    g = Grid((0, 0, 0), (1, 1, 1), (65, 65, 65))
+    for count in (10, 10**4, 10**6, 10**8):
+        edge, dims = bucket_layout(g, count)
+        assert all(d == -(-64 // edge) for d in dims)
+        assert np.prod(dims) * BUCKET_POINTS <= count or edge >= 64
+
+
+# float16 records: each stored value rounded to nearest, relative error at most u = 2**-11
+# (coefficients here are far above float16's normal minimum). E = Σ_k y_k Σ_c ŵ_c L_ck with
+# ŵ = w/Σw: rounded coefficients move E by at most u Σ_k |y_k| max_c |L_ck|; rounded validities
+# (w_c (1 + ε_c), |ε_c| <= u) move each ŵ_c by at most 2u/(1 - u) ŵ_c, another 2u/(1 - u) times the
+# same sum. So |ΔE| <= 3.01 u Σ_k |y_k| M_k, M_k the largest |L_k| of any probe (docs/queries.md).
+HALF_U = 2.0 ** -11
+
+
+@pytest.mark.parametrize("leak", ["none", "validity"])
+def test_half_records_within_the_half_precision_bound(leak, rng):
+    vol = random_volume(rng, dims=(6, 5, 4))
+    # validities that float16 rounds (0.3 is not a float16)
+    v = np.where(vol.validity > 0, rng.choice([1.0, 0.3, 0.7], vol.validity.shape), 0.0)
+    from shgrid.volume import ProbeVolume
+
+    vol = ProbeVolume(vol.coeffs, vol.grid.bounds_min, vol.grid.bounds_max, validity=v)
+    p, n = random_points(rng, vol, 4000)
+    half = vol.irradiance(p, n, leak=leak, half=True)
+    # the kernel against the mirror of the same rounding: the float32 tolerance
+    mirror = vol.irradiance(p, n, leak=leak, half=True, reference=True)
+    assert_matches_reference(vol, half, mirror, p, n, f"half {leak}")
+    # against float64 with unrounded records: the bound above, plus the float32 tolerance
+    exact = vol.irradiance(p, n, leak=leak, reference=True)
+    un = n / np.linalg.norm(n, axis=1, keepdims=True)
+    y = np.abs(sh.basis(un) * sh.A_HAT)                          # (N, 9)
+    big = np.abs(vol.coeffs).reshape(-1, 9, 3).max(axis=0)       # (9, 3)
+    bound = 3.01 * HALF_U * (y @ big) + ATOL_QUERY + RTOL_QUERY * np.abs(exact)
+    err = np.abs(half - exact)
+    assert (err <= bound).all(), f"worst {np.max(err / bound):.3f} of the bound"
+    assert np.abs(half - exact).max() > 0  # the rounding is real
+    np.testing.assert_array_equal(vol.irradiance(p, n, leak=leak, half=True, reorder=False), half)
+
+
+def test_half_records_refuse_what_float16_cannot_hold(rng):
+    from shgrid.volume import ProbeVolume
+
+    c = np.zeros((2, 2, 2, 9, 3))
+    c[0, 0, 0, 0, 0] = 1e5
+    vol = ProbeVolume(c, (0, 0, 0), (1, 1, 1))
+    with pytest.raises(ShgridError, match=r"magnitude 100000 exceeds float16's 65504; query without --half"):
+        vol.irradiance(np.zeros((1, 3)), np.ones((1, 3)), half=True)
+    with pytest.raises(ShgridError, match=r"half must be True or False"):
+        QueryOptions(half="yes")
+
+
+# --- chunks, out= and memory-mapped input -----------------------------------------------------
+
+
+@pytest.mark.parametrize("chunk", [1, 3, 64, 1000, 10**6])
+@pytest.mark.parametrize("count", [0, 1, 777])
+def test_chunked_query_into_out_equals_one_call(chunk, count, rng, tmp_path):
+    vol = random_volume(rng)
+    p, n = random_points(rng, vol, count)
+    whole, ow = vol.irradiance(p, n, chunk=10**7, reorder=False, return_outside=True)
+    np.save(tmp_path / "p.npy", p.astype(np.float32))
+    np.save(tmp_path / "n.npy", n)
+    pm = np.load(tmp_path / "p.npy", mmap_mode="r")
+    nm = np.load(tmp_path / "n.npy", mmap_mode="r")
+    out = np.lib.format.open_memmap(tmp_path / "e.npy", mode="w+", dtype=np.float32, shape=(count, 3))
+    got, og = vol.irradiance(pm, nm, chunk=chunk, out=out, progress=True, return_outside=True)
+    assert got is out and og == ow
+    out.flush()
+    np.testing.assert_array_equal(np.load(tmp_path / "e.npy"), vol.irradiance(p.astype(np.float32), n))
+    np.testing.assert_array_equal(got, vol.irradiance(p.astype(np.float32), n, reorder=False))
+    # per-point albedo follows its chunk
+    rho = rng.uniform(0, 1, (count, 3))
+    np.testing.assert_array_equal(vol.irradiance(p, n, quantity="radiosity", albedo=rho, chunk=chunk),
+                                  vol.irradiance(p, n, quantity="radiosity", albedo=rho))
+
+
+def test_chunked_errors_name_the_row_of_the_whole_input(rng):
+    vol = random_volume(rng)
+    p, n = random_points(rng, vol, 50)
+    p[37, 2] = np.inf
+    with pytest.raises(ShgridError, match=r"position at row 37 is not finite .* in rows 35\.\.39"):
+        vol.irradiance(p, n, chunk=5)
+    p[37, 2] = 0
+    n[41] = 0
+    with pytest.raises(ShgridError, match=r"normal at index 41 is zero-length"):
+        vol.irradiance(p, n, chunk=5)
+    with pytest.raises(ShgridError, match=r"normal at index 41 is zero-length"):
+        vol.irradiance(p, n, chunk=5, reference=True)
+    with pytest.raises(ShgridError, match=r"out must be a writeable \(50, 3\) float32 array"):
+        vol.irradiance(p, n, out=np.empty((50, 3)))
+    with pytest.raises(ShgridError, match=r"chunk must be a whole number of points >= 1"):
+        vol.irradiance(p, n, chunk=0)

@@ -140,3 +140,16 @@ def test_cli_leak_and_direct(two_rooms, tmp_path, capsys):
     assert cli.main(args + ["--direct", "exact"]) == 2
     assert "--direct exact needs --scene SCENE" in capsys.readouterr().err
     assert cli.main(args + ["--direct", "exact", "--scene", str(SCENES / "two_rooms.toml")]) == 0
+
+
+@pytest.mark.parametrize("kw", [dict(leak="trace"), dict(leak="visibility", direct="exact", direct_samples=4)])
+def test_reordered_traced_query_gives_the_same_bits(two_rooms, kw, rng, monkeypatch):
+    import shgrid.volume.query as query_mod
+
+    monkeypatch.setattr(query_mod, "BUCKET_POINTS", 4)  # several buckets for these few points
+    scene, vol = two_rooms
+    p, n = room_points(rng, -3.9, 3.9, 600)
+    plain = vol.irradiance(p, n, scene=scene, reorder=False, **kw)
+    assert not np.array_equal(query_mod.query_order(vol, p), np.arange(len(p)))
+    # each point keeps its own index, hence its own light samples
+    np.testing.assert_array_equal(vol.irradiance(p, n, scene=scene, chunk=250, **kw), plain)
