@@ -32,3 +32,14 @@ def test_kernels_refuse_to_build_without_the_layout():
         cl.kernel("query.cl", "query", no_record)
     with pytest.raises(ShgridError, match=r"query\.cl: QUERY_POINTS_PER_ITEM missing: build through shgrid\.core\.cl"):
         cl.kernel("query.cl", "query", {**sh.kernel_defines(), **kernel_defines()})
+
+
+def test_half_records_are_the_float32_records_rounded(rng):
+    c = rng.standard_normal((30, 9, 3)) * 100
+    v = rng.uniform(0, 1, 30)
+    full = probe_records(c, v)
+    half = probe_records(c, v, half=True)
+    assert half.dtype == np.float16 and half.shape == full.shape and half.ctypes.data % 128 == 0
+    assert half[0].nbytes == 64
+    np.testing.assert_array_equal(half, full.astype(np.float16))
+    assert kernel_defines(half=True) == {**kernel_defines(), "VOLUME_RECORD_HALF": 1}

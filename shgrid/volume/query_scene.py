@@ -3,7 +3,7 @@
 Leak "trace" (the segments from a point to its 8 probes tested against the level) and exact direct
 light (shadow rays at the point itself) run this kernel. It takes the arguments of
 ``kernels/query.cl`` (:class:`shgrid.volume.query.QueryArgs`), then :class:`SceneArgs`;
-:func:`shgrid.volume.query.run_kernel` launches it in the same chunks. Float64 mirror of its leak
+:class:`shgrid.volume.query.KernelQuery` launches it in the same chunks. Float64 mirror of its leak
 "trace": :mod:`shgrid.reference.query_scene` (exact direct light, Monte-Carlo, has none).
 """
 
