@@ -334,6 +334,8 @@ def test_half_records_refuse_what_float16_cannot_hold(rng):
     vol = ProbeVolume(c, (0, 0, 0), (1, 1, 1))
     with pytest.raises(ShgridError, match=r"magnitude 100000 exceeds float16's 65504; query without --half"):
         vol.irradiance(np.zeros((1, 3)), np.ones((1, 3)), half=True)
+    with pytest.raises(ShgridError, match=r"exceeds float16's 65504"):
+        vol.irradiance(np.zeros((1, 3)), np.ones((1, 3)), half=True, reference=True)
     with pytest.raises(ShgridError, match=r"half must be True or False"):
         QueryOptions(half="yes")
 

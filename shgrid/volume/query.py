@@ -196,11 +196,10 @@ class ReferenceQuery:
 
     def __init__(self, volume, options: QueryOptions):
         self.volume, self.options = volume, options
-        coeffs = volume.layer(options.source_layer)
+        coeffs, validity = volume.layer(options.source_layer), volume.validity
         if options.half:  # what the kernel reads: the float32 records rounded to float16
+            volume.records(options.source_layer, half=True)  # refuses what float16 cannot hold
             coeffs = np.asarray(coeffs, np.float32).astype(np.float16).astype(np.float64)
-        validity = volume.validity
-        if options.half:
             validity = np.asarray(validity, np.float32).astype(np.float16).astype(np.float64)
         self.coeffs, self.validity = coeffs, validity
 
