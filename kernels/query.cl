@@ -83,16 +83,15 @@ __kernel void query(__global const volume_record_t *restrict records,
  * slot of each (bucket, range) pair, buckets in flat order i + bnx (j + bny k), ranges in order;
  * query_scatter puts each point's index, position and normal in its slot. order is then the
  * stable sort of the points by bucket (mirror: shgrid.reference.query.visiting_order).
- * keys, order: (N,) int; counts: (ranges, bnx bny bnz) int; runs: (ranges,) int, the runs of equal
- * buckets in each range (the host skips the sort where the points already come in long runs, as
- * a mesh's vertices do). */
+ * keys, order: (N,) int; counts: (ranges, bnx bny bnz) int. The host skips all of it where a
+ * sample of the points shows them already in long runs per bucket (as a mesh's vertices come). */
 __kernel void query_buckets(__global const float *restrict positions,
                             const float lx, const float ly, const float lz,
                             const float hx, const float hy, const float hz,
                             const int nx, const int ny, const int nz,
                             const int bucket_shift, const int bnx, const int bny, const int bnz,
                             const int n, const int range,
-                            __global int *restrict keys, __global int *restrict counts, __global int *restrict runs)
+                            __global int *restrict keys, __global int *restrict counts)
 {
     const int r = get_global_id(0);
     const int nb = bnx * bny * bnz;
@@ -102,7 +101,6 @@ __kernel void query_buckets(__global const float *restrict positions,
     const int i0 = r * range, i1 = VS_MINI(i0 + range, n);
     const float sx = nx > 1 ? (nx - 1) / (hx - lx) : 0.0f, sy = ny > 1 ? (ny - 1) / (hy - ly) : 0.0f;
     const float sz = nz > 1 ? (nz - 1) / (hz - lz) : 0.0f;
-    int changes = 0, last = -1;
     for (int i = i0; i < i1; ++i) {
         const int bx = (int)(VS_CLAMPF((positions[3 * i] - lx) * sx, 0.0f, (float)(nx - 1))) >> bucket_shift;
         const int by = (int)(VS_CLAMPF((positions[3 * i + 1] - ly) * sy, 0.0f, (float)(ny - 1))) >> bucket_shift;
@@ -110,10 +108,7 @@ __kernel void query_buckets(__global const float *restrict positions,
         const int key = VS_MINI(bx, bnx - 1) + bnx * (VS_MINI(by, bny - 1) + bny * VS_MINI(bz, bnz - 1));
         keys[i] = key;
         ++c[key];
-        changes += i > i0 && key != last;
-        last = key;
     }
-    runs[r] = i1 > i0 ? changes + 1 : 0;
 }
 
 __kernel void query_offsets(__global int *restrict counts, const int buckets, const int ranges)

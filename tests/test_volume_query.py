@@ -385,17 +385,14 @@ def test_chunked_errors_name_the_row_of_the_whole_input(rng):
 
 def test_points_that_come_in_runs_are_not_sorted(rng, monkeypatch):
     import shgrid.volume.query as query_mod
-    from shgrid.core import cl
+    from shgrid.reference.query import visiting_order
 
     monkeypatch.setattr(query_mod, "BUCKET_POINTS", 4)
     vol = random_volume(rng, dims=(9, 9, 9))
     p, n = random_points(rng, vol, 20000)
-    opts = QueryOptions(leak="validity").resolve(vol)
-    k = query_mod.KernelQuery(vol, opts, True, len(p))
-    from shgrid.reference.query import visiting_order
-
+    k = query_mod.KernelQuery(vol, QueryOptions(leak="validity").resolve(vol), True, len(p))
     walk = p[visiting_order(vol.grid, p, k.edge, k.bucket_dims)]  # bucket by bucket: long runs
-    for points, sorts in ((p, True), (walk, False)):
-        buf = cl.to_device(np.ascontiguousarray(points, np.float32))
-        assert k.visit_order(buf, buf, len(points), query_mod.COHERENT_RUN) is sorts
-        np.testing.assert_array_equal(vol.irradiance(points, n), vol.irradiance(points, n, reorder=False))
+    for points, runs in ((p, False), (walk, True), (p[:2], False), (walk[:2], True)):
+        assert k.in_runs(points) is runs
+        np.testing.assert_array_equal(vol.irradiance(points, n[:len(points)]),
+                                      vol.irradiance(points, n[:len(points)], reorder=False))

@@ -101,11 +101,10 @@ def query(coeffs, validity, nearest, grid, positions, normals, normal_offset=0.0
     return (e, outside, wsum) if return_weight_sum else (e, outside)
 
 
-def visiting_order(grid, positions, bucket_cells, bucket_dims):
-    """Mirror of the counting sort in kernels/query.cl (query_buckets, query_offsets, query_scatter):
-    the points' indices sorted, stably, by bucket, a block of ``bucket_cells``³ cells numbered
-    i + bnx·(j + bny·k) for ``bucket_dims`` (bnx, bny, bnz). The bucket comes from the position
-    clamped to the box, in float32 as the kernel computes it."""
+def bucket_keys(grid, positions, bucket_cells, bucket_dims):
+    """The bucket of each point as kernels/query.cl's query_buckets computes it: a block of
+    ``bucket_cells``³ cells numbered i + bnx·(j + bny·k) for ``bucket_dims`` (bnx, bny, bnz), from
+    the position clamped to the box, in float32 as the kernel does."""
     p = np.asarray(positions, np.float32).reshape(-1, 3)
     lo, hi = np.float32(grid.bounds_min), np.float32(grid.bounds_max)
     key = np.zeros(len(p), np.int64)
@@ -117,4 +116,10 @@ def visiting_order(grid, positions, bucket_cells, bucket_dims):
         g = np.where(g >= 0, g, np.float32(0.0))             # NaN clamps to 0, as VS_CLAMPF
         g = np.minimum(g, np.float32(n - 1)).astype(np.int64) // bucket_cells
         key = key * bucket_dims[axis] + np.minimum(g, bucket_dims[axis] - 1)
-    return np.argsort(key, kind="stable").astype(np.int32)
+    return key
+
+
+def visiting_order(grid, positions, bucket_cells, bucket_dims):
+    """Mirror of the counting sort in kernels/query.cl (query_buckets, query_offsets, query_scatter):
+    the points' indices sorted, stably, by :func:`bucket_keys`."""
+    return np.argsort(bucket_keys(grid, positions, bucket_cells, bucket_dims), kind="stable").astype(np.int32)

@@ -23,7 +23,7 @@ from ..core.progress import progress as progress_bar
 from ..core.errors import ShgridError
 from ..core.grid import Grid
 from ..projection.irradiance import check_normals
-from ..reference.query import query as reference_query
+from ..reference.query import bucket_keys, query as reference_query
 from ..reference.query_scene import query_scene as reference_query_scene
 from . import query_scene, record
 from .options import LEAK_MODES, QueryOptions
@@ -33,6 +33,7 @@ QUERY_POINTS_PER_ITEM = 16  # consecutive points per work-item of kernels/query.
 BUCKET_POINTS = 1024  # reordering: buckets are made coarse enough for about this many points each, on average
 BUCKET_RANGES = 32  # reordering: ranges of consecutive points counted and scattered in parallel
 COHERENT_RUN = 8  # reordering: a chunk whose points come in runs of this many in a bucket on average is left as is
+COHERENT_SAMPLE = 512  # reordering: pairs of consecutive points sampled to see whether a chunk comes in runs
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,9 +241,8 @@ class KernelQuery:
             self.keys = np.empty(max(chunk, 1), np.int32)
             self.order = np.empty(max(chunk, 1), np.int32)
             self.sorted = np.empty((2, max(chunk, 1), 3), np.float32)  # positions, normals in visiting order
-            self.runs = np.zeros(BUCKET_RANGES, np.int32)
             self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, self.sorted[0],
-                                                               self.sorted[1], self.runs)]
+                                                               self.sorted[1])]
             self.order_kernels = [cl.kernel("query.cl", name, query_defines())
                                   for name in ("query_buckets", "query_offsets", "query_scatter")]
         dummy = cl.to_device(np.zeros(1, np.int32))
@@ -277,8 +277,9 @@ class KernelQuery:
         dst_host = out if direct else np.empty((m, 3), np.float32)
         dst = cl.to_device(dst_host, write=True)
         pbuf, nbuf = cl.to_device(pos), cl.to_device(nor)
-        use_order = self.reorder and m > 1 and self.visit_order(pbuf, nbuf, m, COHERENT_RUN)
+        use_order = self.reorder and m > 1 and not self.in_runs(pos)
         if use_order:  # the kernel reads the points sorted and writes each result at its own index
+            self.visit_order(pbuf, nbuf, m)
             pbuf, nbuf = self.bufs[3], self.bufs[4]
         args = dataclasses.replace(self.base, positions=pbuf, normals=nbuf, out=dst, use_order=use_order, n=m)
         self.kern.set_args(*args.values(), *self.scene_args)
@@ -293,30 +294,33 @@ class KernelQuery:
             out[...] = dst_host
         return out, int(self.outside[0]), int(self.outside[1])
 
-    def visit_order(self, positions_buf, normals_buf, m: int, coherent_run: float = 0) -> bool:
-        """Run the counting sort of kernels/query.cl that fills ``self.order`` for m points, and
-        ``self.sorted`` with their positions and normals in that order; returns True. Where the
-        points already come in runs of ``coherent_run`` or more points per bucket on average (0:
-        never), only the buckets are counted and it returns False: the sort would not pay."""
-        counts, keys, order, spos, snor, runs = self.bufs
+    def in_runs(self, positions: np.ndarray) -> bool:
+        """Whether a chunk's points already come in runs of :data:`COHERENT_RUN` or more points per
+        bucket on average (a mesh's vertices, a renderer's tiles), judged on :data:`COHERENT_SAMPLE`
+        pairs of consecutive points: sorting them would not pay."""
+        m = len(positions)
+        first = np.unique(np.linspace(0, m - 2, min(COHERENT_SAMPLE, m - 1)).astype(np.int64))
+        pairs = positions[np.concatenate([first, first + 1])]
+        keys = bucket_keys(self.grid, pairs, self.edge, self.bucket_dims)
+        changes = int(np.count_nonzero(keys[:len(first)] != keys[len(first):]))
+        return changes * COHERENT_RUN <= len(first)
+
+    def visit_order(self, positions_buf, normals_buf, m: int) -> None:
+        """Enqueue the counting sort of kernels/query.cl that fills ``self.order`` for m points, and
+        ``self.sorted`` with their positions and normals in that order."""
+        counts, keys, order, spos, snor = self.bufs
         buckets_k, offsets_k, scatter_k = self.order_kernels
         nb = math.prod(self.bucket_dims)
         ranges = BUCKET_RANGES
         span = -(-m // ranges)
         buckets_k.set_args(positions_buf, *grid_values(self.grid), np.int32(self.edge.bit_length() - 1),
-                           *(np.int32(b) for b in self.bucket_dims), np.int32(m), np.int32(span), keys, counts,
-                           runs)
+                           *(np.int32(b) for b in self.bucket_dims), np.int32(m), np.int32(span), keys, counts)
         cl.run(buckets_k, self.queue, (ranges,), (1,))
-        if coherent_run:
-            cl.read_back(self.queue, runs, self.runs)
-            if m >= coherent_run * int(self.runs.sum()):
-                return False
         offsets_k.set_args(counts, np.int32(nb), np.int32(ranges))
         cl.run(offsets_k, self.queue, (1,), (1,))
         scatter_k.set_args(keys, counts, np.int32(nb), np.int32(m), np.int32(span), positions_buf, normals_buf,
                            order, spos, snor)
         cl.run(scatter_k, self.queue, (ranges,), (1,))
-        return True
 
 
 def query_order(volume, positions, chunk: int | None = None) -> np.ndarray:
