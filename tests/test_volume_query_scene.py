@@ -33,11 +33,12 @@ def room_points(rng, xlo, xhi, n=1500):
     return p, random_unit(rng, n)
 
 
+@pytest.mark.parametrize("half", [False, True])
 @pytest.mark.parametrize("leak", ["none", "validity", "visibility", "trace"])
-def test_kernel_matches_reference(two_rooms, leak, rng):
+def test_kernel_matches_reference(two_rooms, leak, half, rng):
     scene, vol = two_rooms
     p, n = room_points(rng, -3.9, 3.9, 400)
-    kw = dict(leak=leak, scene=scene if leak == "trace" else None)
+    kw = dict(leak=leak, scene=scene if leak == "trace" else None, half=half)
     a = vol.irradiance(p, n, **kw)
     b = vol.irradiance(p, n, reference=True, **kw)
     # float32 vs float64; a point whose probe-segment grazes an edge may flip (a handful of points).
