@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -123,13 +122,17 @@ def streamed(vol, count: int, chunk: int = 1 << 20):
             pts[start:start + m, 3:] = rng.standard_normal((m, 3))
         pts.flush()
         del pts
+        # The child reports its own peak (VmHWM; getrusage's ru_maxrss keeps this parent's across fork and exec).
+        script = ("import sys; from shgrid import cli; code = cli.main(sys.argv[1:]); "
+                  "print(next(l for l in open('/proc/self/status') if l.startswith('VmHWM:')).split()[1]); "
+                  "sys.exit(code)")
         t = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "shgrid.cli", "query", vol_path, pts_path, "-o", out_path],
+        done = subprocess.run([sys.executable, "-c", script, "query", vol_path, pts_path, "-o", out_path],
                               capture_output=True, text=True)
         wall = time.perf_counter() - t
         if done.returncode:
             raise SystemExit(done.stderr)
-        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
+        peak = int(done.stdout.split()[-1]) * 1024
         size = os.path.getsize(pts_path) + os.path.getsize(out_path)
         print(f"\nstreamed: shgrid query {count:,} points .npy -> .npy ({size / 1e9:.1f} GB of files): "
               f"{wall:.1f} s wall ({count / wall / 1e6:.2f} Mpoints/s, volume load included), "

@@ -197,6 +197,7 @@ def test_stream_errors(rng, tmp_path):
         query_file(vol, tmp_path / "q.npy", tmp_path / "e.npy")
 
 
+@pytest.mark.skipif(not os.path.exists("/proc/self/clear_refs"), reason="needs Linux's /proc peak-RSS reset")
 def test_memory_stays_bounded_by_the_chunk(tmp_path):
     """3 million points (72 MB of float32 points in, 36 MB out) in chunks of 200 000: the process's
     peak resident memory grows by far less than the arrays (a memory check, not a timing)."""
@@ -209,8 +210,15 @@ def test_memory_stays_bounded_by_the_chunk(tmp_path):
         pts[start:start + chunk] = block
     pts.flush()
     del pts
+    # /proc/self/status's VmHWM is this process's own peak (getrusage's ru_maxrss keeps the parent's
+    # across fork and exec); clear_refs 5 resets it to the resident size now.
     script = textwrap.dedent(f"""
-        import resource, numpy as np
+        import numpy as np
+
+        def status(field):
+            with open("/proc/self/status") as f:
+                return next(int(line.split()[1]) * 1024 for line in f if line.startswith(field + ":"))
+
         from shgrid.volume.query_stream import query_file
         from shgrid.volume import ProbeVolume
         rng = np.random.default_rng(0)
@@ -218,10 +226,11 @@ def test_memory_stays_bounded_by_the_chunk(tmp_path):
         vol = ProbeVolume(c, (0, 0, 0), (2, 2, 2))
         np.save({str(tmp_path / 'w.npy')!r}, np.ones((10, 6), np.float32))
         query_file(vol, {str(tmp_path / 'w.npy')!r}, {str(tmp_path / 'we.npy')!r}, chunk={chunk})  # kernels built
-        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        before = status("VmRSS")
         n, _ = query_file(vol, {str(tmp_path / 'p.npy')!r}, {str(tmp_path / 'e.npy')!r}, chunk={chunk})
-        after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        print(n, (after - before) * 1024)
+        print(n, status("VmHWM") - before)
     """)
     env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=600)
@@ -229,6 +238,6 @@ def test_memory_stays_bounded_by_the_chunk(tmp_path):
     n, growth = map(int, done.stdout.split())
     assert n == count
     arrays = count * 6 * 4 + count * 3 * 4
-    assert growth < arrays / 4, f"peak RSS grew {growth / 1e6:.0f} MB for {arrays / 1e6:.0f} MB of arrays"
+    assert 0 < growth < arrays / 4, f"peak RSS grew {growth / 1e6:.0f} MB for {arrays / 1e6:.0f} MB of arrays"
     out = np.load(tmp_path / "e.npy", mmap_mode="r")
     assert out.shape == (count, 3) and np.isfinite(out[-chunk:]).all()
