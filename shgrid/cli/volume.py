@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..core.errors import ShgridError
 from ..export import FORMATS as EXPORT_FORMATS, UNITY_MIRRORS
 from ..volume import LAYERS
