@@ -52,7 +52,7 @@ def test_fields_and_keywords():
     assert QueryOptions().albedo_factor(7) is None
     assert o.keywords("window", "layer") == {"window": "hann", "layer": "total"}
     assert set(o.keywords()) == {"quantity", "albedo", "window", "window_width", "clamp_negative", "normal_offset",
-                                 "layer", "leak", "scene", "direct", "direct_samples", "seed"}
+                                 "layer", "leak", "scene", "direct", "direct_samples", "seed", "half"}
     with pytest.raises(dataclasses.FrozenInstanceError):
         o.window = "none"
     assert QueryOptions(direct="exact", scene=SCENE).source_layer == "indirect"
