@@ -33,11 +33,12 @@ def room_points(rng, xlo, xhi, n=1500):
     return p, random_unit(rng, n)
 
 
+@pytest.mark.parametrize("half", [False, True])
 @pytest.mark.parametrize("leak", ["none", "validity", "visibility", "trace"])
-def test_kernel_matches_reference(two_rooms, leak, rng):
+def test_kernel_matches_reference(two_rooms, leak, half, rng):
     scene, vol = two_rooms
     p, n = room_points(rng, -3.9, 3.9, 400)
-    kw = dict(leak=leak, scene=scene if leak == "trace" else None)
+    kw = dict(leak=leak, scene=scene if leak == "trace" else None, half=half)
     a = vol.irradiance(p, n, **kw)
     b = vol.irradiance(p, n, reference=True, **kw)
     # float32 vs float64; a point whose probe-segment grazes an edge may flip (a handful of points).
@@ -192,3 +193,16 @@ dims = [2, 1, 1]
         np.testing.assert_allclose(still.irradiance(p, n, reference=reference, **kw), e_l00 * 1.0, rtol=1e-5)
         np.testing.assert_allclose(moved.irradiance(p, n, reference=reference, **kw), e_l00 * (0.7 + 0.3 * 3.0),
                                    rtol=1e-5)
+
+
+@pytest.mark.parametrize("kw", [dict(leak="trace"), dict(leak="visibility", direct="exact", direct_samples=4)])
+def test_reordered_traced_query_gives_the_same_bits(two_rooms, kw, rng, monkeypatch):
+    import shgrid.volume.query as query_mod
+
+    monkeypatch.setattr(query_mod, "BUCKET_POINTS", 4)  # several buckets for these few points
+    scene, vol = two_rooms
+    p, n = room_points(rng, -3.9, 3.9, 600)
+    plain = vol.irradiance(p, n, scene=scene, reorder=False, **kw)
+    assert not np.array_equal(query_mod.query_order(vol, p), np.arange(len(p)))
+    # each point keeps its own index, hence its own light samples
+    np.testing.assert_array_equal(vol.irradiance(p, n, scene=scene, chunk=250, **kw), plain)
