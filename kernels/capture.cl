@@ -42,6 +42,8 @@
  */
 #include "direct.h"
 #include "probe_rays.h"
+
+#define GATHER_FLOATS 9   /* a gather record: y, its normal (facing the ray), albedo_x albedo_y / pi */
 #include "volume_sample.h"
 
 #if !defined(CAPTURE_TEXELS) || !defined(FACE_SIZE) || !defined(RAYS_PER_SIDE) || !defined(DIRECT) || \
@@ -61,7 +63,8 @@ __kernel void capture(__global const float *restrict nodes, __global const float
                       const int gnx, const int gny, const int gnz, const float normal_offset,
                       __global float *restrict out_total, __global float *restrict out_indirect,
                       __global float *restrict out_t, __global int *restrict out_code,
-                      __global uchar *restrict out_mask
+                      __global uchar *restrict out_mask, __global float *restrict out_second,
+                      __global int *restrict out_gcode, __global float *restrict out_gather
 #if MATERIALS
                       , __global float *restrict out_shade
 #endif
@@ -78,7 +81,7 @@ __kernel void capture(__global const float *restrict nodes, __global const float
         const int texel = (int)(i % TEXELS);
         const uint gp = (uint)(probe_base + p);
         const float3 o = (float3)(probes[3 * p], probes[3 * p + 1], probes[3 * p + 2]);
-        float3 total = (float3)(0.0f), indirect = (float3)(0.0f);
+        float3 total = (float3)(0.0f), indirect = (float3)(0.0f), second = (float3)(0.0f);
         for (int sub = 0; sub < RAYS_PER_TEXEL; ++sub) {
             const uint ray = (uint)(texel * RAYS_PER_TEXEL + sub);
             const float3 d = probe_ray(texel, sub, seed, gp);
@@ -88,6 +91,9 @@ __kernel void capture(__global const float *restrict nodes, __global const float
             const long out_ray = i * RAYS_PER_TEXEL + sub;
             out_t[out_ray] = h.t;
             out_mask[out_ray] = 0;
+            out_gcode[out_ray] = -1;
+            for (int k = 0; k < GATHER_FLOATS; ++k)
+                out_gather[GATHER_FLOATS * out_ray + k] = 0.0f;
 #if RAY_LENGTHS
             out_len[out_ray] = SQRTF(dot3(d, d));
 #endif
@@ -118,32 +124,71 @@ __kernel void capture(__global const float *restrict nodes, __global const float
 #endif
                 if (DIRECT) {
                     const float3 x = o + h.t * d;
-                    /* Which of the 8 probes around the hit can see it: the bounces gather light
-                     * from those alone, so no light leaks through walls into the bake. */
-                    const float3 sp = x + normal_offset * hn, so = x + eps * hn;
-                    volume_cell cell;
-                    volume_locate(grid, sp.x, sp.y, sp.z, &cell);
-                    uint mask = 0;
-                    for (int corner = 0; corner < 8; ++corner) {
-                        const float3 q = volume_probe_position(grid, cell.idx[corner]) - so;
-                        const float len = SQRTF(dot3(q, q));
-                        if (len <= 0.0f || !bvh_occluded(nodes, blocks, so.x, so.y, so.z, q.x, q.y, q.z,
-                                                         0.0f, 1.0f - eps / len BVH_ALPHA_ARGS))
-                            mask |= 1u << corner;
-                    }
-                    out_mask[out_ray] = (uchar)mask;
-                    const float3 ed = direct_irradiance(nodes, blocks, block_tri, tris, tri_info, emissive, emissive_cdf,
-                                                        n_emissive, lights, n_lights, sky, sky_black MAT_ARGS,
-                                                        x, hn, eps, seed, gp, ray);
+                    /* Direct light at x, and the final-gather ray: one of its cosine samples. */
+                    const int gs = LIGHT_SAMPLES == 1 ? 0
+                        : min((int)(rng_uniform(seed, gp, ray, 0, DIM_GATHER) * LIGHT_SAMPLES), LIGHT_SAMPLES - 1);
+                    float3 gw = (float3)(0.0f);
+                    bvh_hit gh;
+                    gh.tri = -1;
+                    const float3 ed = direct_light(nodes, blocks, block_tri, tris, tri_info, emissive, emissive_cdf,
+                                                   n_emissive, lights, n_lights, sky, sky_black MAT_ARGS,
+                                                   x, hn, eps, seed, gp, ray, 0u, gs, &gw, &gh);
                     const float3 lr = albedo * ed * (1.0f / PI_F);
                     total += lr;
                     indirect += lr;
+#if MATERIALS
+                    const int gback = gh.tri >= 0 && !gh.front
+                                      && !(material_flags(mat_tri, mat_table, gh.tri) & FLAG_DOUBLE_SIDED);
+#else
+                    const int gback = gh.tri >= 0 && !gh.front;
+#endif
+                    if (gh.tri >= 0 && gback) {
+                        out_gcode[out_ray] = -2 - gh.tri;
+                    } else if (gh.tri >= 0) {
+                        /* The gather hit y, seen along a cosine-distributed direction (pdf cos/pi):
+                         * the irradiance it sends to x is pi L(y) = albedo_y (E_direct(y) + E_ind(y)). */
+                        out_gcode[out_ray] = gh.tri;
+#if MATERIALS
+                        const float gside = gh.front ? 1.0f : -1.0f;
+                        const float3 gn = gside * info3(tri_info, gh.tri, TRI_NORMAL);
+                        const float3 galbedo = material_base(mat_tri, mat_table, mat_texels, gh.tri, gh.u, gh.v).xyz;
+#else
+                        const float3 gn = info3(tri_info, gh.tri, TRI_NORMAL);
+                        const float3 galbedo = info3(tri_info, gh.tri, TRI_ALBEDO);
+#endif
+                        const float3 y = (x + eps * hn) + gh.t * gw;
+                        const float3 thr = albedo * galbedo * (1.0f / PI_F);
+                        const float3 ey = direct_light(nodes, blocks, block_tri, tris, tri_info, emissive, emissive_cdf,
+                                                       n_emissive, lights, n_lights, sky, sky_black MAT_ARGS,
+                                                       y, gn, eps, seed, gp, ray, DIM_SECOND, -1, 0, 0);
+                        second += thr * ey;
+                        /* Which of the 8 probes around y can see it: the bounces gather the
+                         * volume's light there from those alone, so no light leaks through walls. */
+                        const float3 sp = y + normal_offset * gn, so = y + eps * gn;
+                        volume_cell cell;
+                        volume_locate(grid, sp.x, sp.y, sp.z, &cell);
+                        uint mask = 0;
+                        for (int corner = 0; corner < 8; ++corner) {
+                            const float3 q = volume_probe_position(grid, cell.idx[corner]) - so;
+                            const float len = SQRTF(dot3(q, q));
+                            if (len <= 0.0f || !bvh_occluded(nodes, blocks, so.x, so.y, so.z, q.x, q.y, q.z,
+                                                             0.0f, 1.0f - eps / len BVH_ALPHA_ARGS))
+                                mask |= 1u << corner;
+                        }
+                        out_mask[out_ray] = (uchar)mask;
+                        __global float *gr = out_gather + GATHER_FLOATS * out_ray;
+                        gr[0] = y.x; gr[1] = y.y; gr[2] = y.z;
+                        gr[3] = gn.x; gr[4] = gn.y; gr[5] = gn.z;
+                        gr[6] = thr.x; gr[7] = thr.y; gr[8] = thr.z;
+                    }
                 }
             }
         }
         const float inv = 1.0f / RAYS_PER_TEXEL;
         total *= inv;
         indirect *= inv;
+        second *= inv;
+        out_second[3 * i] = second.x; out_second[3 * i + 1] = second.y; out_second[3 * i + 2] = second.z;
         out_total[3 * i] = total.x; out_total[3 * i + 1] = total.y; out_total[3 * i + 2] = total.z;
         out_indirect[3 * i] = indirect.x; out_indirect[3 * i + 1] = indirect.y; out_indirect[3 * i + 2] = indirect.z;
     }

@@ -34,7 +34,9 @@
 /* Random dimensions, so that no two uses of one counter coincide. */
 #define DIM_JITTER 0
 #define DIM_EMISSIVE 2
+#define DIM_GATHER 5      /* which cosine sample of a capture hit is its final-gather ray */
 #define DIM_SKY 6
+#define DIM_SECOND 8      /* added to DIM_EMISSIVE and DIM_SKY for the direct light at a gather hit */
 
 inline float3 sky_radiance(__global const float *restrict sky, float3 d)
 {
@@ -63,13 +65,19 @@ inline void onb(float3 n, float3 *t, float3 *b)
     *b = (float3)(c, s + n.y * n.y * a, -n.y);
 }
 
-/* Irradiance at x (on a front face with unit normal n) from lights, emitters and the sky. */
-inline float3 direct_irradiance(__global const float *restrict nodes, __global const float *restrict blocks,
-                                __global const int *restrict block_tri, __global const float *restrict tris, __global const float *restrict tri_info,
-                                __global const int *restrict emissive, __global const float *restrict emissive_cdf,
-                                const int n_emissive, __global const float *restrict lights, const int n_lights,
-                                __global const float *restrict sky, const int sky_black MAT_PARAMS,
-                                float3 x, float3 n, float eps, uint seed, uint probe, uint ray)
+/* Irradiance at x (on a front face with unit normal n) from lights, emitters and the sky.
+ *
+ * dim0 shifts the random dimensions of the emitter and cosine samples (0, or DIM_SECOND for a
+ * second point on the same counters). gather >= 0: cosine sample `gather` is traced to its closest
+ * hit even where only the sky is sampled (or nothing: a scene lit by lights alone), and its
+ * direction and hit are returned in *gw, *gh (the capture's final-gather ray); -1: none. */
+inline float3 direct_light(__global const float *restrict nodes, __global const float *restrict blocks,
+                           __global const int *restrict block_tri, __global const float *restrict tris, __global const float *restrict tri_info,
+                           __global const int *restrict emissive, __global const float *restrict emissive_cdf,
+                           const int n_emissive, __global const float *restrict lights, const int n_lights,
+                           __global const float *restrict sky, const int sky_black MAT_PARAMS,
+                           float3 x, float3 n, float eps, uint seed, uint probe, uint ray, uint dim0, int gather,
+                           float3 *gw, bvh_hit *gh)
 {
     float3 e = (float3)(0.0f);
     const float3 o = x + eps * n;   /* shadow rays leave from just above the surface */
@@ -115,15 +123,15 @@ inline float3 direct_irradiance(__global const float *restrict nodes, __global c
     float3 acc = (float3)(0.0f);
     if (n_emissive > 0) {
         for (int s = 0; s < LIGHT_SAMPLES; ++s) {
-            const float u0 = (s + rng_uniform(seed, probe, ray, s, DIM_EMISSIVE)) / LIGHT_SAMPLES;
+            const float u0 = (s + rng_uniform(seed, probe, ray, s, dim0 + DIM_EMISSIVE)) / LIGHT_SAMPLES;
             int lo = 0, hi = n_emissive - 1;
             while (lo < hi) {
                 const int mid = (lo + hi) >> 1;
                 if (emissive_cdf[mid] > u0) hi = mid; else lo = mid + 1;
             }
             const int t = emissive[lo];
-            const float r1 = SQRTF(rng_uniform(seed, probe, ray, s, DIM_EMISSIVE + 1));
-            const float r2 = rng_uniform(seed, probe, ray, s, DIM_EMISSIVE + 2);
+            const float r1 = SQRTF(rng_uniform(seed, probe, ray, s, dim0 + DIM_EMISSIVE + 1));
+            const float r2 = rng_uniform(seed, probe, ray, s, dim0 + DIM_EMISSIVE + 2);
             const float3 y = (1.0f - r1) * tri_vertex(tris, t, 0) + r1 * (1.0f - r2) * tri_vertex(tris, t, 1)
                            + r1 * r2 * tri_vertex(tris, t, 2);
             const float3 w = y - x;
@@ -163,23 +171,27 @@ inline float3 direct_irradiance(__global const float *restrict nodes, __global c
             }
         }
     }
-    if (n_emissive > 0 || !sky_black) {
+    if (n_emissive > 0 || !sky_black || gather >= 0) {
         float3 tu, tv;
         onb(n, &tu, &tv);
         for (int s = 0; s < LIGHT_SAMPLES; ++s) {
             /* Cosine-weighted (Malley), stratified in the radial coordinate. */
-            const float u1 = (s + rng_uniform(seed, probe, ray, s, DIM_SKY)) / LIGHT_SAMPLES;
-            const float u2 = rng_uniform(seed, probe, ray, s, DIM_SKY + 1);
+            const float u1 = (s + rng_uniform(seed, probe, ray, s, dim0 + DIM_SKY)) / LIGHT_SAMPLES;
+            const float u2 = rng_uniform(seed, probe, ray, s, dim0 + DIM_SKY + 1);
             const float r = SQRTF(u1), phi = 2.0f * PI_F * u2;
             const float cx = SQRTF(fmax(0.0f, 1.0f - u1));
             const float3 w = r * cos(phi) * tu + r * sin(phi) * tv + cx * n;
-            if (n_emissive == 0) {
-                if (!bvh_occluded(nodes, blocks, o.x, o.y, o.z, w.x, w.y, w.z, 0.0f, INFINITY BVH_ALPHA_ARGS))
+            if (n_emissive == 0 && s != gather) {
+                if (!sky_black && !bvh_occluded(nodes, blocks, o.x, o.y, o.z, w.x, w.y, w.z, 0.0f, INFINITY BVH_ALPHA_ARGS))
                     acc += PI_F * sky_radiance(sky, w);
                 continue;
             }
             const bvh_hit h = bvh_closest(nodes, blocks, block_tri, o.x, o.y, o.z, w.x, w.y, w.z, 0.0f, INFINITY
                                           BVH_ALPHA_ARGS);
+            if (s == gather) {
+                *gw = w;
+                *gh = h;
+            }
             if (h.tri < 0) {
                 if (!sky_black)
                     acc += PI_F * sky_radiance(sky, w);
@@ -202,6 +214,18 @@ inline float3 direct_irradiance(__global const float *restrict nodes, __global c
     }
     e += acc * (1.0f / LIGHT_SAMPLES);
     return e;
+}
+
+/* direct_light without a gather ray, on the first random dimensions. */
+inline float3 direct_irradiance(__global const float *restrict nodes, __global const float *restrict blocks,
+                                __global const int *restrict block_tri, __global const float *restrict tris, __global const float *restrict tri_info,
+                                __global const int *restrict emissive, __global const float *restrict emissive_cdf,
+                                const int n_emissive, __global const float *restrict lights, const int n_lights,
+                                __global const float *restrict sky, const int sky_black MAT_PARAMS,
+                                float3 x, float3 n, float eps, uint seed, uint probe, uint ray)
+{
+    return direct_light(nodes, blocks, block_tri, tris, tri_info, emissive, emissive_cdf, n_emissive, lights, n_lights,
+                        sky, sky_black MAT_ARGS, x, n, eps, seed, probe, ray, 0u, -1, 0, 0);
 }
 
 #endif

@@ -1,6 +1,6 @@
 """The baker's bounce pass (kernels/bounce.cl + volume_sample.h) vs its float64 mirror
-(shgrid.reference.bounce) with the same ray records and seeds, and two bounces of the whole bake
-vs the mirrors' chain (shgrid.reference.capture, then shgrid.reference.bounce)."""
+(shgrid.reference.bounce) with the same ray records and seeds, and 2 to 4 bounces of the whole
+bake vs the mirrors' chain (shgrid.reference.capture, then shgrid.reference.bounce)."""
 
 import numpy as np
 import pytest
@@ -123,8 +123,8 @@ def test_bounce_pass_matches_mirror(hall, kind, rng):
         g, maps = bounce_brick(scene, s, b0, b1, r, records, nearest, wanted=frozenset(range(b0, b1)))
         kernel_maps = np.stack([maps[p] for p in range(b0, b1)])
         m = ref_bounce.bounce(scene, coeffs.astype(np.float32), validity.astype(np.float32), nearest,
-                              np.arange(b0, b1), r["t"].reshape(b1 - b0, -1), r["code"].reshape(b1 - b0, -1),
-                              r["mask"].reshape(b1 - b0, -1), s.face_size, s.texel_samples, s.seed)
+                              r["gcode"].reshape(b1 - b0, -1), r["mask"].reshape(b1 - b0, -1),
+                              r["gather"].reshape(b1 - b0, -1, 9), s.face_size, s.texel_samples)
         scale = np.abs(m["maps"]).max()
         err = np.abs(kernel_maps - m["maps"]).max(axis=-1)
         odd = err > ATOL_BOUNCE_FRACTION * scale
@@ -133,25 +133,36 @@ def test_bounce_pass_matches_mirror(hall, kind, rng):
         # difference × solid angle × the largest |Y_lm|).
         slack = (np.where(odd, err, 0.0) * omega).sum(axis=1) * ymax
         tol = RTOL_PROJECT * np.abs(m["coeffs"]).max() + slack[:, None, None]
-        assert (np.abs(g - m["coeffs"]) <= tol).all(), f"{kind} [{b0}, {b1}) coefficients"
+        assert (np.abs(g[:, 0] - m["coeffs"]) <= tol).all(), f"{kind} [{b0}, {b1}) coefficients"
         paths.update(np.unique(m["path"]).tolist())
     # Every way of blending occurs: from the valid probes that see a hit, from the cell's valid probes
     # (none sees it), from the nearest valid probe (none of those with weight is valid).
     assert {0, 1, 2} <= paths, paths
 
 
-def test_bake_two_bounces_match_the_mirrors(hall):
+@pytest.mark.parametrize("bounces", [2, 3, 4])
+def test_bake_bounces_match_the_mirrors(hall, bounces):
+    # Reflections 1 and 2 come from the capture (2: through the final-gather rays); every bounce
+    # pass gathers the volume of reflections 1..m at the gather hits, giving 3..m + 2: 3 = 1 + 2 +
+    # G(1), 4 = 1 + 2 + G(1 + 2).
     scene, s, *_ = hall
-    vol, report = bake(scene, BakeSettings.from_scene(scene, bounces=2, **SETTINGS))
+    vol, report = bake(scene, BakeSettings.from_scene(scene, bounces=bounces, **SETTINGS))
     n = scene.grid.count
     cap = ref_capture.capture(scene, np.arange(n), s.face_size, s.texel_samples, s.light_samples, s.seed, True)
     validity = (cap["backface"] <= s.backface_threshold).astype(np.float64)
-    nearest = ProbeVolume.from_probes(scene.grid, cap["indirect"], validity).nearest_valid
-    g = ref_bounce.bounce(scene, cap["indirect"], validity, nearest, np.arange(n), cap["t"], cap["code"], cap["mask"],
-                          s.face_size, s.texel_samples, s.seed)["coeffs"]
+    ind = cap["indirect"] + (cap["second"] if bounces % 2 == 0 else 0)
+    g = np.zeros_like(ind)
+    if bounces > 2:
+        nearest = ProbeVolume.from_probes(scene.grid, ind, validity).nearest_valid
+        g = ref_bounce.bounce(scene, ind, validity, nearest, cap["gcode"], cap["mask"], cap["gather"],
+                              s.face_size, s.texel_samples)["coeffs"]
+        ind = cap["indirect"] + cap["second"] + g
     deltas = ref_capture.delta_lights(scene, scene.grid.positions().reshape(-1, 3))
-    total, ind = cap["total"] + deltas + g, cap["indirect"] + g
+    total = cap["total"] - cap["indirect"] + ind + deltas
     assert vol.validity.reshape(-1).tolist() == validity.tolist() and report.invalid_probes == 1
+    assert report.bounces == bounces
     np.testing.assert_allclose(vol.coeffs.reshape(-1, 9, 3), total, rtol=0, atol=RTOL_PROJECT * np.abs(total).max())
     np.testing.assert_allclose(vol.indirect.reshape(-1, 9, 3), ind, rtol=0, atol=RTOL_PROJECT * np.abs(ind).max())
-    assert np.abs(g).max() > 0.05 * np.abs(ind).max()            # the bounce is more than rounding
+    assert np.abs(cap["second"]).max() > 0.05 * np.abs(ind).max()    # the second reflection is more than rounding
+    if bounces > 2:
+        assert np.abs(g).max() > 0.01 * np.abs(ind).max()            # so is the bounce

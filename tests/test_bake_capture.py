@@ -160,8 +160,10 @@ def case(request, tmp_path_factory):
     # Bricks of uneven size: the counters use the global probe index, whatever the brick.
     caps = [capture_brick(scene, s, b0, min(b0 + brick, n), True, wanted=frozenset(range(n)))  # with texel maps
             for b0 in range(0, n, brick)]
-    kernel = {k: np.concatenate([c[k] for c in caps]) for k in ("total", "indirect", "backface", "visibility", "rays")}
+    kernel = {k: np.concatenate([c[k] for c in caps])
+              for k in ("total", "indirect", "second", "backface", "visibility", "rays")}
     kernel["maps"] = np.stack([c["maps"][p] for c in caps for p in sorted(c["maps"])])
+    kernel["maps_second"] = np.stack([c["maps_second"][p] for c in caps for p in sorted(c["maps_second"])])
     mirror = ref.capture(scene, np.arange(n), s.face_size, s.texel_samples, s.light_samples, s.seed, True,
                          s.visibility_size, VISIBILITY_REACH)
     return request.param, scene, s, kernel, mirror
@@ -177,11 +179,23 @@ def test_ray_records(case):
     hit = same & (code != -1)
     np.testing.assert_allclose(t[hit], mirror["t"][hit], rtol=RTOL_T, atol=0, err_msg=name)
     assert np.isinf(t[same & (code == -1)]).all()
-    assert (mask[same] != mirror["mask"][same]).sum() <= MAX_EDGE_CASES, f"{name}: probe-visibility masks"
+    # The final-gather rays: their hits, the masks of the probes that see them, their records.
+    gcode, gather = rays["gcode"].reshape(n, -1), rays["gather"].reshape(n, -1, 9)
+    gsame = same & (gcode == mirror["gcode"])
+    assert (same & ~gsame).sum() <= MAX_EDGE_CASES, f"{name}: {(same & ~gsame).sum()} gather rays hit another triangle"
+    assert (mask[gsame] != mirror["mask"][gsame]).sum() <= MAX_EDGE_CASES, f"{name}: probe-visibility masks"
+    lit = gsame & (gcode >= 0)
+    # y and its normal within float32 rounding of the scene's size, the throughput of its own size.
+    want = mirror["gather"][lit]
+    scale = np.concatenate([np.full(6, np.abs(want[:, :3]).max()), np.abs(want[:, 6:]).max(axis=0)])
+    err = np.abs(gather[lit] - want) / (RTOL_TEXEL * np.maximum(np.abs(want), scale))
+    assert err.max() <= 1, f"{name}: gather records {err.max():.3g}x the tolerance"
+    assert (gather[~(gcode >= 0)] == 0).all() and (mask[~(gcode >= 0)] == 0).all()
     # Misses and front hits occur (back faces: the room's crate, test_backface_fraction_and_validity),
-    # and cells whose probes see a hit in more than one way.
+    # gather rays that hit and miss, and cells whose probes see a gather hit in more than one way.
     assert (code == -1).any() and (code >= 0).any(), name
-    assert len(np.unique(mask[code >= 0])) > 2, f"{name}: the probe-visibility masks are not exercised"
+    assert (gcode[code >= 0] >= 0).any() and (gcode[code >= 0] == -1).any(), name
+    assert len(np.unique(mask[gcode >= 0])) > 2, f"{name}: the probe-visibility masks are not exercised"
 
 
 def odd_texels(kernel_maps, mirror_maps, name):
@@ -214,6 +228,10 @@ def test_texel_maps_and_coefficients(case):
     # by exactly what the total's do (emission and sky are the same), so the same slack holds.
     assert_coefficients(kernel["indirect"], mirror["indirect"], slack, f"{name} indirect")
     assert np.abs(mirror["indirect"]).max() > 0.01 * np.abs(mirror["total"]).max(), f"{name}: no direct light"
+    # The second reflection, through the final-gather rays.
+    _, slack2 = odd_texels(kernel["maps_second"], mirror["maps_second"], f"{name} second")
+    assert_coefficients(kernel["second"], mirror["second"], slack2, f"{name} second")
+    assert np.abs(mirror["second"]).max() > 0.05 * np.abs(mirror["indirect"]).max(), f"{name}: no second reflection"
 
 
 def test_backface_fraction_and_validity(case):

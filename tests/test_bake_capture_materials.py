@@ -193,8 +193,9 @@ def case(request):
     s = BakeSettings.from_scene(scene, bounces=1, visibility_size=0, **kw)
     n = scene.grid.count
     caps = [capture_brick(scene, s, b0, b1, True, wanted=frozenset(range(n))) for b0, b1 in bricks]
-    kernel = {k: np.concatenate([c[k] for c in caps]) for k in ("total", "indirect", "backface", "rays")}
+    kernel = {k: np.concatenate([c[k] for c in caps]) for k in ("total", "indirect", "second", "backface", "rays")}
     kernel["maps"] = np.stack([c["maps"][p] for c in caps for p in sorted(c["maps"])])
+    kernel["maps_second"] = np.stack([c["maps_second"][p] for c in caps for p in sorted(c["maps_second"])])
     kernel["bricks"] = [c["rays"] for c in caps]
     mirror = ref.capture(scene, np.arange(n), s.face_size, s.texel_samples, s.light_samples, s.seed, True,
                          0, VISIBILITY_REACH)
@@ -221,9 +222,20 @@ def test_ray_and_shade_records(case):
     hit = same & (code != -1)
     np.testing.assert_allclose(t[hit], mirror["t"][hit], rtol=RTOL_T, atol=0, err_msg=name)
     assert np.isinf(t[same & (code == -1)]).all()
-    # Probe-visibility masks, where no segment's BLEND draw decides them.
+    # Final-gather hits and the probe-visibility masks there, where no secondary ray's BLEND draw
+    # decides them.
+    gcode = rays["gcode"].reshape(n, -1)
     steady = same & ~mirror["blend_drawn"]
+    assert (gcode[steady] != mirror["gcode"][steady]).sum() <= MAX_EDGE_CASES, f"{name}: gather hits"
+    steady &= gcode == mirror["gcode"]
     assert (mask[steady] != mirror["mask"][steady]).sum() <= MAX_EDGE_CASES, f"{name}: probe-visibility masks"
+    glit = steady & (gcode >= 0)
+    # (Under the glass every lit gather hit depends on a BLEND draw: the courtyard checks them.)
+    assert glit.any() or name == "glass", f"{name}: no steady gather hit"
+    want = rays["gather"].reshape(n, -1, 9)[glit]
+    np.testing.assert_allclose(want[:, 6:], mirror["gather"][glit][:, 6:], rtol=0, atol=ATOL_ALBEDO,
+                               err_msg=f"{name}: gather throughput (albedo at both hits / pi)")
+    assert ((mirror["gather"][glit][:, 3:6] * want[:, 3:6]).sum(axis=1) > 0.999).all(), f"{name}: gather normal side"
     # Shade records: the albedo at the hit and the side of its normal; zeros off lit hits.
     lit = same & (code >= 0)
     np.testing.assert_allclose(shade[lit][:, :3], mirror["shade"][lit][:, :3], rtol=0, atol=ATOL_ALBEDO,
@@ -279,6 +291,9 @@ def test_texel_maps_and_coefficients(case):
     # ray codes agree), so the same slack holds.
     assert_coefficients(kernel["indirect"], mirror["indirect"], slack, f"{name} indirect")
     assert np.abs(mirror["indirect"]).max() > 0.05 * np.abs(mirror["total"]).max(), f"{name}: no direct light"
+    slack2 = texel_slack(kernel["maps_second"], mirror["maps_second"], unsteady, f"{name} second")
+    assert_coefficients(kernel["second"], mirror["second"], slack2, f"{name} second")
+    assert np.abs(mirror["second"]).max() > 0.05 * np.abs(mirror["indirect"]).max(), f"{name}: no second reflection"
     if name == "courtyard":   # a few cosine rays meet the BLEND lamp
         assert unsteady.mean() < 0.05, f"{name}: {unsteady.mean():.1%} of the texels unsteady"
         return
@@ -317,9 +332,9 @@ def test_delta_lights_through_mask_holes(case):
 
 
 @pytest.mark.parametrize("case", ["courtyard"], indirect=True)
-def test_bounce_pass_reads_the_shade_records(case):
-    # One bounce from the capture's indirect volume: the kernel and the mirror read the same ray
-    # records, shade included (textured albedo, lit backs of double-sided surfaces).
+def test_bounce_pass_reads_the_gather_records(case):
+    # One bounce from the capture's indirect volume: the kernel and the mirror read the same gather
+    # records (throughput from the textured albedos at both hits, lit backs of double-sided surfaces).
     name, scene, s, kernel, mirror = case
     validity = (kernel["backface"] <= s.backface_threshold).astype(np.float64)
     coeffs = kernel["indirect"]
@@ -331,16 +346,13 @@ def test_bounce_pass_reads_the_shade_records(case):
         g, maps = bounce_brick(scene, s, b0, b1, r, records, nearest, wanted=frozenset(range(b0, b1)))
         kernel_maps = np.stack([maps[p] for p in range(b0, b1)])
         m = ref_bounce.bounce(scene, coeffs.astype(np.float32), validity.astype(np.float32), nearest,
-                              np.arange(b0, b1), *(r[f].reshape(b1 - b0, -1) for f in ("t", "code", "mask")),
-                              s.face_size, s.texel_samples, s.seed, shade=r["shade"].reshape(b1 - b0, -1, 4))
+                              r["gcode"].reshape(b1 - b0, -1), r["mask"].reshape(b1 - b0, -1),
+                              r["gather"].reshape(b1 - b0, -1, 9), s.face_size, s.texel_samples)
         scale = np.abs(m["maps"]).max()
         err = np.abs(kernel_maps - m["maps"]).max(axis=-1)
         odd = err > ATOL_BOUNCE_FRACTION * scale
         assert odd.sum() <= MAX_EDGE_CASES, f"[{b0}, {b1}): {odd.sum()} texels, worst {err.max() / scale:.3g}"
         slack = (np.where(odd, err, 0.0) * omega).sum(axis=1) * ymax
         tol = RTOL_PROJECT * np.abs(m["coeffs"]).max() + slack[:, None, None]
-        assert (np.abs(g - m["coeffs"]) <= tol).all(), f"[{b0}, {b1}) coefficients"
+        assert (np.abs(g[:, 0] - m["coeffs"]) <= tol).all(), f"[{b0}, {b1}) coefficients"
         assert np.abs(m["coeffs"]).max() > 0.01 * np.abs(coeffs).max(), "the bounce is more than rounding"
-    with pytest.raises(ValueError, match="shade"):
-        ref_bounce.bounce(scene, coeffs, validity, nearest, np.arange(1), mirror["t"][:1], mirror["code"][:1],
-                          mirror["mask"][:1], s.face_size, s.texel_samples, s.seed)

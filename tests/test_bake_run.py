@@ -162,7 +162,7 @@ def test_meta_is_json_and_records_the_settings(furnace, tmp_path):
 
     with OpenEXR.File(str(tmp_path / "v.exr")) as f:
         meta = json.loads(f.header()["shgrid_meta"])
-    assert meta["settings"]["light_samples"] == 16 and meta["converged"] is True
+    assert meta["settings"]["light_samples"] == BakeSettings().light_samples and meta["converged"] is True
 
 
 def test_batch_bakes_the_others_when_one_fails(tmp_path, capsys):

@@ -14,7 +14,7 @@ from shgrid import cli
 from conftest import SCENES, child_env
 
 FURNACE = str(SCENES / "furnace.toml")
-BAKE_ARGS = ["--face-size", "8", "--bounces", "4", "--brick", "4", "--reproducible"]
+BAKE_ARGS = ["--face-size", "8", "--bounces", "8", "--brick", "4", "--reproducible"]  # 3 bounce passes
 
 
 def test_interrupted_bake_resumes_to_identical_bytes(tmp_path, monkeypatch, capsys):

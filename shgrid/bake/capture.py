@@ -21,9 +21,12 @@ from ..projection.project import project_weighted
 from .context import BakeContext, KernelGrid, bake_context
 from ..scene.bake_settings import BakeSettings
 
-RAY_DTYPE = np.dtype([("t", "<f4"), ("code", "<i4"), ("mask", "u1")])  # a ray's record, 9 bytes
+# A ray's record, 49 bytes: its hit (t, code) and its final-gather ray's (kernels/capture.cl):
+# gcode the gather hit's code (as code), mask the 8 probes around the gather hit y that see it, and
+# gather = y, y's normal (facing the gather ray), albedo_x albedo_y / π: all the bounces need.
+RAY_DTYPE = np.dtype([("t", "<f4"), ("code", "<i4"), ("mask", "u1"), ("gcode", "<i4"), ("gather", "<f4", (9,))])
 # With per-hit materials (shgrid.trace.materials) a ray also keeps its hit's albedo and normal side
-# (kernels/capture.cl out_shade), what the bounces need of the material: 25 bytes.
+# (kernels/capture.cl out_shade): 65 bytes.
 RAY_SHADE_DTYPE = np.dtype(RAY_DTYPE.descr + [("shade", "<f4", (4,))])
 
 
@@ -60,6 +63,9 @@ class CaptureLaunch:
     out_t: object           # __global float *out_t               (B, 6 S² K²)
     out_code: object        # __global int *out_code              (B, 6 S² K²)
     out_mask: object        # __global uchar *out_mask            (B, 6 S² K²)
+    out_second: object      # __global float *out_second          (B, 6 S², 3)
+    out_gcode: object       # __global int *out_gcode             (B, 6 S² K²)
+    out_gather: object      # __global float *out_gather          (B, 6 S² K², 9)
     out_shade: object = None  # __global float *out_shade         (B, 6 S² K², 4), only when MATERIALS
     out_len: object = None  # __global float *out_len               (B, 6 S² K²), only when RAY_LENGTHS
 
@@ -72,6 +78,7 @@ class CaptureLaunch:
                         np.float32(self.eps), np.uint32(self.seed),
                         *self.grid.kernel_args(),
                         self.out_total, self.out_indirect, self.out_t, self.out_code, self.out_mask,
+                        self.out_second, self.out_gcode, self.out_gather,
                         *(() if self.out_shade is None else (self.out_shade,)),
                         *(() if self.out_len is None else (self.out_len,)))
 
@@ -98,9 +105,13 @@ def capture_brick(scene, s: BakeSettings, b0: int, b1: int, direct: bool, wanted
     Returns
     -------
     dict
-        ``total``, ``indirect``: projected fixed radiance (n, 9, 3) float64; ``backface``: (n,)
-        fractions; ``visibility``: (n, O², 2) float32 or None; ``front_hits``: int; ``maps``:
-        {probe: (6 S², 3) float32}; ``rays``: (n 6 S² K²,) :data:`RAY_DTYPE` (:data:`RAY_SHADE_DTYPE` with per-hit materials).
+        ``total``, ``indirect``: projected fixed radiance (n, 9, 3) float64 (emission and sky plus
+        one reflection; that reflection alone); ``second``: the second reflection, through the
+        final-gather rays (n, 9, 3); ``halves``, ``halves_second``: the half-sample projections of
+        indirect and of second (:func:`project_halves`), (n, 2, 9, 3); ``backface``: (n,)
+        fractions; ``visibility``: (n, O², 2) float32 or None; ``front_hits``, ``gather_hits``: int
+        (primary and final-gather rays that hit a front face); ``maps``, ``maps_second``:
+        {probe: (6 S², 3) float32} of total and of second; ``rays``: (n 6 S² K²,) :data:`RAY_DTYPE` (:data:`RAY_SHADE_DTYPE` with per-hit materials).
     """
     ctx = bake_context(scene, s)
     kern = cl.kernel("capture.cl", "capture", {**ctx.defines, "DIRECT": int(direct),
@@ -112,7 +123,10 @@ def capture_brick(scene, s: BakeSettings, b0: int, b1: int, direct: bool, wanted
     ray_t = np.empty(n * ctx.rays_per_probe, np.float32)
     ray_code = np.empty(n * ctx.rays_per_probe, np.int32)
     ray_mask = np.empty(n * ctx.rays_per_probe, np.uint8)
-    outputs = (tex_total, tex_ind, ray_t, ray_code, ray_mask)
+    tex_second = np.empty((n, ctx.texels, 3), np.float32)
+    ray_gcode = np.empty(n * ctx.rays_per_probe, np.int32)
+    ray_gather = np.empty((n * ctx.rays_per_probe, 9), np.float32)
+    outputs = (tex_total, tex_ind, ray_t, ray_code, ray_mask, tex_second, ray_gcode, ray_gather)
     shaded = ctx.lighting.materials.enabled
     if shaded:
         ray_shade = np.empty((n * ctx.rays_per_probe, 4), np.float32)
@@ -132,24 +146,42 @@ def capture_brick(scene, s: BakeSettings, b0: int, b1: int, direct: bool, wanted
         probes=cl.to_device(np.ascontiguousarray(ctx.positions[b0:b1], np.float32)), n_probes=n, probe_base=b0,
         eps=lighting.tracer.epsilon, seed=s.seed, grid=ctx.kernel_grid,
         out_total=out_bufs[0], out_indirect=out_bufs[1], out_t=out_bufs[2], out_code=out_bufs[3],
-        out_mask=out_bufs[4], out_shade=out_bufs[5] if shaded else None,
+        out_mask=out_bufs[4], out_second=out_bufs[5], out_gcode=out_bufs[6], out_gather=out_bufs[7],
+        out_shade=out_bufs[8] if shaded else None,
         out_len=out_bufs[-1] if ray_len is not None else None,
     ).run(kern, queue, ctx.items(n))
     for buf, a in zip(out_bufs, outputs):
         cl.read_back(queue, buf, a)
     rays = np.empty(len(ray_t), RAY_SHADE_DTYPE if shaded else RAY_DTYPE)
     rays["t"], rays["code"], rays["mask"] = ray_t, ray_code, ray_mask
+    rays["gcode"], rays["gather"] = ray_gcode, ray_gather
     if shaded:
         rays["shade"] = ray_shade
     return {
         "total": project_weighted(tex_total, ctx.weights).astype(np.float64),
         "indirect": project_weighted(tex_ind, ctx.weights).astype(np.float64),
+        "second": project_weighted(tex_second, ctx.weights).astype(np.float64),
+        "halves": project_halves(tex_ind, ctx.weights, s.face_size),
+        "halves_second": project_halves(tex_second, ctx.weights, s.face_size),
         "backface": (ray_code.reshape(n, -1) <= -2).mean(axis=1),
         "visibility": visibility_maps(ctx, s, n, rays, ray_len) if s.visibility_size else None,
         "front_hits": int((ray_code >= 0).sum()),
         "maps": {p: tex_total[p - b0].copy() for p in sorted(wanted) if b0 <= p < b1},
+        "maps_second": {p: tex_second[p - b0].copy() for p in sorted(wanted) if b0 <= p < b1},
+        "gather_hits": int((ray_gcode >= 0).sum()),
         "rays": rays,
     }
+
+
+def project_halves(tex, weights, face_size: int) -> np.ndarray:
+    """The SH projections of the two halves of each probe's texel map, (n, 2, 9, 3) float64:
+    texels with an even, then an odd, row + column, each half weighted twice. Their spread
+    estimates the noise of the whole map's projection (two independent half-sample estimates)."""
+    r, c = np.divmod(np.arange(6 * face_size * face_size) % (face_size * face_size), face_size)
+    odd = ((r + c) % 2).astype(bool)
+    w = np.asarray(weights)
+    return np.stack([project_weighted(tex, np.where(odd, 0.0, 2.0 * w).astype(w.dtype)),
+                     project_weighted(tex, np.where(odd, 2.0 * w, 0.0).astype(w.dtype))], axis=1).astype(np.float64)
 
 
 def visibility_maps(ctx: BakeContext, s: BakeSettings, n: int, rays, ray_len=None) -> np.ndarray:

@@ -33,7 +33,7 @@ from .. import __version__
 from ..core.errors import ShgridWarning
 from ..volume.record import probe_records
 from ..volume.volume import ProbeVolume
-from .capture import delta_lights_at_probes
+from .capture import RAY_DTYPE, delta_lights_at_probes
 from .context import bake_context
 from .cubemaps import wanted_probes, write_cubemaps
 from .estimate import check_size
@@ -55,13 +55,34 @@ class BakeReport:
     changes: list = field(default_factory=list)
     rays: int = 0                   # primary rays of the capture
     front_hits: int = 0             # primary rays that hit a front face (each sends shadow rays)
-    shadow_rays_per_hit: int = 0    # lights + 2 x light samples (emitters, cosine/sky) + 8, when lit
+    shadow_rays_per_hit: int = 0    # lights + 2 x light samples (emitters, cosine/sky), when lit
+    gather_hits: int = 0            # final-gather rays that hit a front face
+    rays_per_gather_hit: int = 0    # lights + 2 x light samples + 8 probe-visibility rays
+    noise: dict = field(default_factory=dict)
     seconds: dict = field(default_factory=dict)
 
     @property
     def traced_rays(self) -> int:
-        """Every ray the capture traced: primary plus shadow and light-sampling rays."""
-        return self.rays + self.front_hits * self.shadow_rays_per_hit
+        """Every ray the capture traced: primary, shadow, light-sampling, gather and visibility rays."""
+        return (self.rays + self.front_hits * self.shadow_rays_per_hit
+                + self.gather_hits * self.rays_per_gather_hit)
+
+
+def noise_estimate(halves, indirect, validity) -> dict:
+    """The bake's estimated noise: per valid probe, half the spread of its two half-sample
+    estimates of the reflected light (``halves`` (N, 2, 9, 3): the texel maps' checkerboard halves,
+    ``capture.project_halves``), over the L2 norm of the reflected light's 27 coefficients; the
+    median and 90th percentile over probes, and the spread over the total, ``of_total`` (Σ noise /
+    Σ norm). Angular detail finer than two texels counts too, so this is an upper estimate."""
+    ok = validity.reshape(-1) > 0
+    if not ok.any() or not halves.size:
+        return {"median": 0.0, "p90": 0.0, "of_total": 0.0}
+    spread = 0.5 * np.linalg.norm((halves[:, 0] - halves[:, 1]).reshape(len(halves), -1), axis=1)[ok]
+    norm = np.linalg.norm(indirect.reshape(len(indirect), -1), axis=1)[ok]
+    rel = spread / np.maximum(norm, 1e-30)
+    rel = rel[norm > 0] if (norm > 0).any() else np.zeros(1)
+    return {"median": float(np.median(rel)), "p90": float(np.percentile(rel, 90)),
+            "of_total": float(spread.sum() / max(norm.sum(), 1e-30))}
 
 
 def warn_if_nothing_emits(scene, lighting) -> bool:
@@ -146,7 +167,7 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
             os.rmdir(store_dir)
         runner = DaskRunner(run.dask, scene, s, wanted)
     else:
-        manifest = {"shgrid": __version__, "scene_hash": scene.content_hash,
+        manifest = {"shgrid": __version__, "scene_hash": scene.content_hash, "records": str(RAY_DTYPE),
                     "settings": {**s.meta(), "brick_probes": run.brick_probes},
                     "grid": scene.grid.to_dict(), "brick": brick}
         runner = LocalRunner(scene, s, Store(store_dir, manifest, run.resume, temporary), run.progress, wanted)
@@ -156,20 +177,24 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
         t0 = time.perf_counter()
         direct = s.bounces == "auto" or s.bounces >= 1
         caps = runner.capture(bricks, direct)
-        const_total = np.concatenate([c["total"] for c in caps])
-        const_ind = np.concatenate([c["indirect"] for c in caps])
-        backface = np.concatenate([c["backface"] for c in caps])
-        visibility = np.concatenate([c["visibility"] for c in caps]) if s.visibility_size else None
+        cat = lambda key: np.concatenate([c[key] for c in caps])  # noqa: E731
+        const_total, r1, r2, backface = cat("total"), cat("indirect"), cat("second"), cat("backface")
+        halves1, halves2 = cat("halves"), cat("halves_second")
+        visibility = cat("visibility") if s.visibility_size else None
         capture_maps = {p: m for c in caps for p, m in c["maps"].items()}
         deltas = delta_lights_at_probes(scene, ctx.lighting.tracer, ctx.positions)
         report.seconds["capture"] = time.perf_counter() - t0
         report.rays = count * ctx.rays_per_probe
         report.front_hits = sum(c["front_hits"] for c in caps)
+        report.gather_hits = sum(c["gather_hits"] for c in caps)
         lighting = ctx.lighting
-        sampled = lighting.n_emissive > 0 or not lighting.sky_black
-        # Per lit hit: one per light, the emitter and cosine samples, and 8 probe-visibility rays.
-        report.shadow_rays_per_hit = (len(scene.lights) + (s.light_samples if lighting.n_emissive else 0)
-                                      + (s.light_samples if sampled else 0) + 8) if direct else 0
+        ls = s.light_samples if lighting.n_emissive else 0
+        sky = s.light_samples if lighting.n_emissive or not lighting.sky_black else 0
+        if direct:
+            # Per lit hit: one per light, the emitter and cosine samples (one of them the gather ray,
+            # traced even with nothing to sample); per gather hit: the same and 8 probe-visibility rays.
+            report.shadow_rays_per_hit = len(scene.lights) + ls + max(sky, 1)
+            report.rays_per_gather_hit = len(scene.lights) + ls + sky + 8
 
         validity = (backface <= s.backface_threshold).astype(np.float32)
         report.invalid_probes = int((validity == 0).sum())
@@ -181,27 +206,41 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
             return ProbeVolume(coeffs.reshape(shape + (9, 3)), lo, hi, validity.reshape(shape),
                                indirect=ind.reshape(shape + (9, 3)), meta=meta, visibility=vis)
 
-        total = const_total + deltas
-        indirect = const_ind if direct else np.zeros_like(const_ind)
-        bounces = 0 if s.bounces == 0 else 1
+        # The first two reflections are exact (capture: r1 at the probe rays' hits, r2 through the
+        # final-gather rays); each bounce gathers the volume of reflections 1..m at the gather hits,
+        # which gives reflections 3..m + 2. A fixed odd count starts from reflection 1 alone.
+        seen = const_total - r1 + deltas             # emitters and sky seen from the probe
         target = s.max_bounces if s.bounces == "auto" else s.bounces
+        if not direct:
+            bounces, indirect, halves = 0, np.zeros_like(r1), np.zeros_like(halves1)
+        elif target == 1 or target % 2:
+            bounces, indirect, halves = 1, r1, halves1
+        else:
+            bounces, indirect, halves = 2, r1 + r2, halves1 + halves2
+        total = seen + indirect
         maps = dict(capture_maps)
         t0 = time.perf_counter()
-        while bounces < target:
+        while direct and bounces < target:
             prev = volume(indirect, indirect)  # light from surfaces only
-            results = runner.bounce(bounces, bricks, probe_records(prev.coeffs, prev.validity), prev.nearest_valid)
+            results = runner.bounce(len(report.changes) + 1, bricks, probe_records(prev.coeffs, prev.validity),
+                                    prev.nearest_valid)
             g = np.concatenate([r[0] for r in results])
             if wanted:
                 maps = {p: capture_maps[p] + m for r in results for p, m in r[1].items()}
-            new_total = const_total + deltas + g
-            change = float(np.abs(new_total - total).max() / max(np.abs(new_total).max(), 1e-30))
+            new_indirect = r1 + r2 + g[:, 0]
+            change = float(np.abs(seen + new_indirect - total).max() / max(np.abs(seen + new_indirect).max(), 1e-30))
             report.changes.append(change)
-            total, indirect = new_total, const_ind + g
-            bounces += 1
+            indirect, halves = new_indirect, halves1 + halves2 + g[:, 1:]
+            total = seen + indirect
+            bounces += 2
             if s.bounces == "auto" and change < s.tolerance:
                 break
+        if wanted and bounces >= 2:
+            second_maps = {p: m for c in caps for p, m in c["maps_second"].items()}
+            maps = {p: m + second_maps[p] for p, m in maps.items()}
         report.converged = not (s.bounces == "auto" and report.changes and report.changes[-1] >= s.tolerance)
         report.bounces = bounces
+        report.noise = noise_estimate(halves, indirect, validity)
         report.seconds["bounces"] = time.perf_counter() - t0
         if wanted:
             write_cubemaps(run.save_cubemaps, s.face_size, scene.grid, maps)
@@ -221,6 +260,7 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
         "invalid_probes": report.invalid_probes,
         "rays": report.rays,
         "traced_rays": report.traced_rays,
+        "noise": report.noise,
     }
     if not run.reproducible:
         meta["seconds"] = {k: round(v, 3) for k, v in report.seconds.items()}

@@ -21,6 +21,7 @@ from ..core.fileio import atomic_output, fsync_folder, sha256_file
 
 MANIFEST = "manifest.json"
 BRICKS = "bricks"  # the manifest's record of finished brick files: name -> {"sha256", "bytes"}
+CAPTURE_ARRAYS = ("total", "indirect", "second", "halves", "halves_second", "backface")  # of capture_brick
 
 
 class Store:
@@ -143,20 +144,24 @@ class Store:
 
     def save_capture(self, i, cap):
         self.save_array(f"rays_{i:05d}.npy", cap["rays"])  # first: the .npz marks the brick done
-        arrays = {k: cap[k] for k in ("total", "indirect", "backface")}
+        arrays = {k: cap[k] for k in CAPTURE_ARRAYS}
         if cap["visibility"] is not None:
             arrays["visibility"] = cap["visibility"]
         arrays["front_hits"] = np.array(cap["front_hits"])
+        arrays["gather_hits"] = np.array(cap["gather_hits"])
         arrays["map_probes"] = np.array(sorted(cap["maps"]), np.int64)
         arrays["maps"] = np.array([cap["maps"][p] for p in sorted(cap["maps"])], np.float32)
+        arrays["maps_second"] = np.array([cap["maps_second"][p] for p in sorted(cap["maps"])], np.float32)
         self._commit(f"capture_{i:05d}.npz", lambda f: np.savez(f, **arrays))
 
     def load_capture(self, i):
         with np.load(self._file(f"capture_{i:05d}.npz"), allow_pickle=False) as d:
-            cap = {k: d[k] for k in ("total", "indirect", "backface")}
+            cap = {k: d[k] for k in CAPTURE_ARRAYS}
             cap["visibility"] = d["visibility"] if "visibility" in d.files else None
             cap["front_hits"] = int(d["front_hits"])
+            cap["gather_hits"] = int(d["gather_hits"])
             cap["maps"] = {int(p): m for p, m in zip(d["map_probes"], d["maps"])}
+            cap["maps_second"] = {int(p): m for p, m in zip(d["map_probes"], d["maps_second"])}
         return cap
 
     def remove(self):

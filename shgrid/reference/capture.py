@@ -47,7 +47,9 @@ from .tracer import capture_codes, closest, occluded
 # Random dimensions of kernels/direct.h and kernels/probe_rays.h.
 DIM_JITTER = 0
 DIM_EMISSIVE = 2
+DIM_GATHER = 5
 DIM_SKY = 6
+DIM_SECOND = 8
 
 _U32 = np.uint64(0xFFFFFFFF)
 
@@ -224,10 +226,12 @@ def _dot(a, b):
     return np.einsum("...k,...k->...", a, b)
 
 
-def direct_irradiance(arrays: SceneArrays, x, n, seed: int, probe, ray, light_samples: int) -> np.ndarray:
-    """``direct_irradiance`` at front-face points x with unit normals n (N, 3): (N, 3) float64.
+def direct_irradiance(arrays: SceneArrays, x, n, seed: int, probe, ray, light_samples: int,
+                      dim0: int = 0) -> np.ndarray:
+    """``direct_light`` at front-face points x with unit normals n (N, 3): (N, 3) float64.
 
     probe, ray : (N,) the counters of each point's primary ray (global probe index, ray index).
+    dim0 : shift of the emitter and cosine samples' random dimensions (``DIM_SECOND`` at a gather hit).
     With ``arrays.surfaces`` (``MATERIALS=1``): n faces the primary ray (the back of a double-sided
     surface is a front), rays skip alpha holes, emitters are evaluated where they are sampled or hit
     and shine from both sides when double-sided, and a sampled point's emission is weighed by its
@@ -265,10 +269,10 @@ def direct_irradiance(arrays: SceneArrays, x, n, seed: int, probe, ray, light_sa
     acc = np.zeros((npts, ls, 3))
     n_emissive = len(a.emissive)
     if n_emissive:                                   # points on the emitters, chosen by power then area
-        u0 = (s + rng_uniform(seed, pr, ry, s, DIM_EMISSIVE)) / ls
+        u0 = (s + rng_uniform(seed, pr, ry, s, dim0 + DIM_EMISSIVE)) / ls
         t = a.emissive[np.minimum(np.searchsorted(a.cdf, u0, side="right"), n_emissive - 1)]
-        r1 = np.sqrt(rng_uniform(seed, pr, ry, s, DIM_EMISSIVE + 1))[..., None]
-        r2 = rng_uniform(seed, pr, ry, s, DIM_EMISSIVE + 2)[..., None]
+        r1 = np.sqrt(rng_uniform(seed, pr, ry, s, dim0 + DIM_EMISSIVE + 1))[..., None]
+        r2 = rng_uniform(seed, pr, ry, s, dim0 + DIM_EMISSIVE + 2)[..., None]
         v = a.triangles[t]
         y = (1 - r1) * v[..., 0, :] + r1 * (1 - r2) * v[..., 1, :] + r1 * r2 * v[..., 2, :]
         w = y - x[:, None]
@@ -297,8 +301,8 @@ def direct_irradiance(arrays: SceneArrays, x, n, seed: int, probe, ray, light_sa
         acc += np.where(ok, weight, 0.0)[..., None] * le
     if n_emissive or not a.sky_black:                # cosine-weighted directions (Malley), stratified
         tu, tv = onb(n)
-        u1 = (s + rng_uniform(seed, pr, ry, s, DIM_SKY)) / ls
-        u2 = rng_uniform(seed, pr, ry, s, DIM_SKY + 1)
+        u1 = (s + rng_uniform(seed, pr, ry, s, dim0 + DIM_SKY)) / ls
+        u2 = rng_uniform(seed, pr, ry, s, dim0 + DIM_SKY + 1)
         r, phi = np.sqrt(u1), 2.0 * math.pi * u2
         cx = np.sqrt(np.maximum(0.0, 1.0 - u1))
         w = ((r * np.cos(phi))[..., None] * tu[:, None] + (r * np.sin(phi))[..., None] * tv[:, None]
@@ -327,6 +331,55 @@ def direct_irradiance(arrays: SceneArrays, x, n, seed: int, probe, ray, light_sa
                 weight = cx.reshape(-1) / (a.pdf_a[tri] * h.t**2 / cy + cx.reshape(-1) / math.pi)
             acc += (np.where(on, weight, 0.0)[:, None] * le).reshape(acc.shape)
     return e + acc.sum(axis=1) / ls
+
+
+def gather_ray(arrays: SceneArrays, x, n, seed: int, probe, ray, light_samples: int):
+    """The final-gather ray of each lit hit (``capture.cl``): cosine sample number
+    ``floor(u · light_samples)`` of :func:`direct_irradiance` (u on ``DIM_GATHER``; 0 for one
+    sample), traced from x + ε n to its closest hit. Returns (w (N, 3) unit directions, the hits)."""
+    a, ls = arrays, light_samples
+    x, n = np.asarray(x, np.float64), np.asarray(n, np.float64)
+    pr, ry = np.asarray(probe), np.asarray(ray)
+    sg = np.zeros(len(x), np.int64) if ls == 1 else \
+        np.minimum((rng_uniform(seed, pr, ry, 0, DIM_GATHER) * ls).astype(np.int64), ls - 1)
+    tu, tv = onb(n)
+    u1 = (sg + rng_uniform(seed, pr, ry, sg, DIM_SKY)) / ls
+    u2 = rng_uniform(seed, pr, ry, sg, DIM_SKY + 1)
+    r, phi = np.sqrt(u1), 2.0 * math.pi * u2
+    cx = np.sqrt(np.maximum(0.0, 1.0 - u1))
+    w = (r * np.cos(phi))[:, None] * tu + (r * np.sin(phi))[:, None] * tv + cx[:, None] * n
+    return w, closest(a.triangles, x + a.epsilon * n, w, np.inf, epsilon=0.0, surfaces=a.surfaces)
+
+
+def gather(arrays: SceneArrays, grid, x, n, albedo, seed: int, probe, ray, light_samples: int) -> dict:
+    """What the capture records of the final-gather rays of lit hits x (normals n facing the primary
+    ray, albedos (N, 3), counters probe, ray): code (N,) of the gather hit y (as ``capture_codes``),
+    and where it is lit (a front face): second (N, 3) = albedo albedo_y / π · E_direct(y) (the second
+    reflection toward the probe), mask (N,) the 8 cell probes that see y, record (N, 9) = y, y's
+    normal facing the gather ray, albedo albedo_y / π; zeros elsewhere."""
+    a = arrays
+    npts = len(x)
+    w, h = gather_ray(a, x, n, seed, probe, ray, light_samples)
+    code, side = capture_codes(h, a.surfaces)
+    code = code.astype(np.int64)
+    out = {"code": code, "second": np.zeros((npts, 3)), "mask": np.zeros(npts, np.uint8),
+           "record": np.zeros((npts, 9))}
+    lit = np.flatnonzero(code >= 0)
+    if not lit.size:
+        return out
+    tri = code[lit]
+    if a.surfaces is None:
+        galbedo = a.albedo[tri]
+    else:
+        galbedo, _, _ = a.surfaces.evaluate(tri, h.u[lit], h.v[lit])
+    y = x[lit] + a.epsilon * n[lit] + h.t[lit, None] * w[lit]
+    gn = a.normal[tri] * side[lit, None]
+    thr = np.asarray(albedo, np.float64)[lit] * galbedo / math.pi
+    ey = direct_irradiance(a, y, gn, seed, np.asarray(probe)[lit], np.asarray(ray)[lit], light_samples, DIM_SECOND)
+    out["second"][lit] = thr * ey
+    out["mask"][lit] = probe_visibility_mask(a, grid, y, gn)
+    out["record"][lit] = np.concatenate([y, gn, thr], axis=1)
+    return out
 
 
 def coverage(surfaces: Surfaces, tri, b1, b2) -> np.ndarray:
@@ -425,18 +478,20 @@ class FixedCoverage(Surfaces):
         return out
 
 
-def blend_dependent(arrays: SceneArrays, grid, x, n, seed: int, probe, ray, light_samples: int) -> np.ndarray:
-    """(N,) bool: the direct light or the probe-visibility mask at points x (normals n, counters
-    probe, ray, as :func:`direct_irradiance`) changes with the coverage draws of their secondary
-    rays on BLEND surfaces: it differs between every such draw kept and every one skipped
-    (:class:`FixedCoverage`; a ray whose draw matters changes them, bar exact coincidences)."""
+def blend_dependent(arrays: SceneArrays, grid, x, n, albedo, seed: int, probe, ray, light_samples: int) -> np.ndarray:
+    """(N,) bool: the direct light at points x (normals n, albedos, counters probe, ray, as
+    :func:`direct_irradiance`) or what their final-gather ray records (:func:`gather`) changes with
+    the coverage draws of their secondary rays on BLEND surfaces: it differs between every such
+    draw kept and every one skipped (:class:`FixedCoverage`; a ray whose draw matters changes them,
+    bar exact coincidences)."""
     out = []
     for kept in (False, True):
         fixed = dataclasses.replace(arrays, surfaces=FixedCoverage.around(arrays.surfaces, kept))
-        out.append((direct_irradiance(fixed, x, n, seed, probe, ray, light_samples),
-                    probe_visibility_mask(fixed, grid, x, n)))
-    (e0, m0), (e1, m1) = out
-    return (e0 != e1).any(axis=1) | (m0 != m1)
+        g = gather(fixed, grid, x, n, albedo, seed, probe, ray, light_samples)
+        out.append((direct_irradiance(fixed, x, n, seed, probe, ray, light_samples), g))
+    (e0, g0), (e1, g1) = out
+    return ((e0 != e1).any(axis=1) | (g0["code"] != g1["code"]) | (g0["mask"] != g1["mask"])
+            | (g0["second"] != g1["second"]).any(axis=1))
 
 
 # --- the capture ------------------------------------------------------------------------------
@@ -461,13 +516,16 @@ def capture(scene, probes, face_size: int, texel_samples: int = 1, light_samples
     Returns
     -------
     dict, float64 unless stated:
-        total, indirect : (P, 9, 3) SH of the texel maps; maps_total, maps_indirect :
+        total, indirect : (P, 9, 3) SH of the texel maps (emission, sky and the first reflection;
+        that reflection alone); second : (P, 9, 3) the second reflection, through each lit hit's
+        final-gather ray (:func:`gather`); maps_total, maps_indirect, maps_second :
         (P, 6 S², 3) texel maps (the mean of each texel's K² rays); backface : (P,) fraction of
         rays that hit a back face; visibility : (P, O², 2) mean and mean-square distance per
         octahedral texel, or None; t : (P, R) parametric hit distance (inf on a miss);
         code : (P, R) int64, the hit triangle on a front face, -1 a miss, -2 - triangle a back
-        face; mask : (P, R) uint8, at front hits (with ``direct``) the 8 cell probes that see the
-        hit (bit dx + 2 dy + 4 dz).
+        face; gcode : (P, R) the same of each lit hit's final-gather hit (-1 without); mask :
+        (P, R) uint8, at lit gather hits the 8 cell probes that see the gather hit (bit
+        dx + 2 dy + 4 dz); gather : (P, R, 9) the gather record (:func:`gather`).
         With per-hit materials (``SceneArrays.surfaces``; None otherwise): a double-sided
         material's back is a front hit (code = the triangle), and
         shade : (P, R, 4) each lit hit's albedo and the side of its normal (+1 front, −1 the back
@@ -491,7 +549,10 @@ def capture(scene, probes, face_size: int, texel_samples: int = 1, light_samples
 
     total = np.zeros((len(d), 3))
     indirect = np.zeros((len(d), 3))
+    second = np.zeros((len(d), 3))
     mask = np.zeros(len(d), np.uint8)
+    gcode = np.full(len(d), -1, np.int64)
+    record = np.zeros((len(d), 9))
     shade = np.zeros((len(d), 4))
     drawn = np.zeros(len(d), bool)
     miss = code == -1
@@ -507,31 +568,37 @@ def capture(scene, probes, face_size: int, texel_samples: int = 1, light_samples
     if direct and front.size:
         x = o[front] + h.t[front, None] * d[front]
         nrm = a.normal[tri] * side[front, None]      # facing the ray (side is +1 but on double-sided backs)
-        mask[front] = probe_visibility_mask(a, scene.grid, x, nrm)
         ed = direct_irradiance(a, x, nrm, seed, probes[front // nrays], front % nrays, light_samples)
         lr = albedo * ed / math.pi
         total[front] += lr
         indirect[front] = lr
+        g = gather(a, scene.grid, x, nrm, albedo, seed, probes[front // nrays], front % nrays, light_samples)
+        gcode[front], second[front], mask[front], record[front] = g["code"], g["second"], g["mask"], g["record"]
         if a.surfaces is not None and has_blend(a.surfaces):
-            drawn[front] = blend_dependent(a, scene.grid, x, nrm, seed, probes[front // nrays], front % nrays,
-                                           light_samples)
+            drawn[front] = blend_dependent(a, scene.grid, x, nrm, albedo, seed, probes[front // nrays],
+                                           front % nrays, light_samples)
 
     maps_total = total.reshape(len(probes), texels, k * k, 3).mean(axis=2)
     maps_ind = indirect.reshape(len(probes), texels, k * k, 3).mean(axis=2)
+    maps_second = second.reshape(len(probes), texels, k * k, 3).mean(axis=2)
     code = code.reshape(len(probes), nrays)
     t = h.t.reshape(len(probes), nrays)
     dist = np.where(code == -1, np.inf, t * np.linalg.norm(d, axis=1).reshape(t.shape))
     return {
         "total": project(maps_total.reshape(-1, 6, s, s, 3)),
         "indirect": project(maps_ind.reshape(-1, 6, s, s, 3)),
+        "second": project(maps_second.reshape(-1, 6, s, s, 3)),
         "maps_total": maps_total,
         "maps_indirect": maps_ind,
+        "maps_second": maps_second,
         "backface": (code <= -2).mean(axis=1),
         "visibility": visibility_maps(dist, s, k, visibility_size, _reach(scene, visibility_reach))
         if visibility_size else None,
         "t": t,
         "code": code,
         "mask": mask.reshape(len(probes), nrays),
+        "gcode": gcode.reshape(len(probes), nrays),
+        "gather": record.reshape(len(probes), nrays, 9),
         "shade": None if a.surfaces is None else shade.reshape(len(probes), nrays, 4),
         "blend_drawn": None if a.surfaces is None else drawn.reshape(len(probes), nrays),
     }

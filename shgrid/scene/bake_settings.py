@@ -138,7 +138,7 @@ class BakeSettings:
     face_size: int = 32
     bounces: int | str = "auto"
     texel_samples: int = 1
-    light_samples: int = 16
+    light_samples: int = 1
     seed: int = 0
     backface_threshold: float = 0.25
     tolerance: float = 1e-3
