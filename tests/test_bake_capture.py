@@ -308,3 +308,119 @@ dims = [1, 1, 1]
     # One estimate spreads by 2.5 %, so their mean by 0.08 %: 0.4 % (5σ) still catches a missing
     # MIS weight (2x) or a pdf left per m² instead of per steradian.
     np.testing.assert_allclose(e.mean(axis=0), exact, rtol=4e-3)
+
+
+# A corner under a lamp and a sky: a floor, a wall, a lamp facing down (its back is a back face),
+# one probe. What the capture's estimator (emitters and sky by MIS, then the final-gather ray to y
+# with the direct light sampled again there) must average to: the brute-force path tracer below.
+CORNER = """
+[[material]]
+name = "floor"
+albedo = [0.7, 0.6, 0.5]
+[[material]]
+name = "wall"
+albedo = [0.3, 0.6, 0.4]
+[[material]]
+name = "lamp"
+albedo = [0.5, 0.5, 0.5]
+emission = [6, 5, 4]
+[[object]]
+shape = "quad"
+corner = [-1.3, 0, 1.2]
+edge1 = [2.5, 0, 0]
+edge2 = [0, 0, -2.4]
+material = "floor"
+[[object]]
+shape = "quad"
+corner = [-0.6, 0, -1.2]
+edge1 = [0, 1.4, 0]
+edge2 = [0, 0, 2.4]
+material = "wall"
+[[object]]
+shape = "quad"
+corner = [-0.2, 1.1, 0.3]
+edge1 = [0.5, 0, 0]
+edge2 = [0, 0, -0.6]
+material = "lamp"
+[sky]
+radiance = [0.3, 0.4, 0.5]
+[grid]
+min = [0.2, 0.45, 0.05]
+max = [0.2, 0.45, 0.05]
+dims = [1, 1, 1]
+"""
+
+
+def path_traced_reflections(scene, face_size, paths, rng):
+    """Brute force: from each texel centre of the probe, ``paths`` paths of cosine-sampled
+    reflections with no light sampling (a path scores where it meets an emitter's front or escapes
+    to the sky). Returns the SH (2, B, 9, 3) of the first and the second reflection in B = 16
+    independent batches of the paths."""
+    a = ref.scene_arrays(scene)
+    s = face_size
+    d = ref.probe_rays(s, 1, 0, [0]).reshape(-1, 3)
+    d = np.repeat(d / np.linalg.norm(d, axis=1, keepdims=True), paths, axis=0)
+    o = np.repeat(scene.grid.positions().reshape(-1, 3), len(d), axis=0)
+    scores = np.zeros((2, len(d), 3))
+    weight = np.ones((len(d), 3))
+    alive = np.ones(len(d), bool)
+    for bounce in range(3):
+        h = ref_trace_closest(a, o, d)
+        front = alive & (h.triangle >= 0) & h.front
+        tri = np.maximum(h.triangle, 0)
+        if bounce > 0:   # the light that reaches the previous hit: an emitter's front, or the sky
+            scores[bounce - 1] += np.where((front & (a.pdf_a[tri] > 0))[:, None], weight * a.emission[tri], 0.0)
+            scores[bounce - 1] += np.where((alive & (h.triangle < 0))[:, None], weight * ref.sky_radiance(a, d), 0.0)
+        alive = front
+        if bounce == 2:
+            break
+        x = o + np.where(alive, h.t, 0.0)[:, None] * d
+        n = a.normal[tri]
+        weight = weight * a.albedo[tri]            # cosine sampling: ρ/π · cos / (cos/π) = ρ
+        tu, tv = ref.onb(n)
+        u1, u2 = rng.random(len(d)), rng.random(len(d))
+        r, phi = np.sqrt(u1), 2 * math.pi * u2
+        d = (r * np.cos(phi))[:, None] * tu + (r * np.sin(phi))[:, None] * tv + np.sqrt(1 - u1)[:, None] * n
+        o = x + a.epsilon * n
+    maps = scores.reshape(2, 6 * s * s, 16, paths // 16, 3).mean(axis=3)          # (2, texels, B, 3)
+    return ref_project(np.moveaxis(maps, 2, 1).reshape(-1, 6, s, s, 3)).reshape(2, 16, 9, 3)
+
+
+def ref_trace_closest(a, o, d):
+    from shgrid.reference.tracer import closest
+
+    return closest(a.triangles, o, d, np.inf, epsilon=0.0)
+
+
+def ref_project(maps):
+    from shgrid.reference.project import project
+
+    return project(maps)
+
+
+@pytest.mark.parametrize("seeds, paths, max_se", [
+    (48, 512, (0.012, 0.035)),
+    pytest.param(384, 2048, (0.004, 0.012), marks=pytest.mark.slow),   # 8x the samples: 3x closer
+])
+def test_capture_estimator_is_unbiased(tmp_path, seeds, paths, max_se):
+    # The mirror's first and second reflections (the capture's indirect and second), averaged over
+    # seeds, against brute-force path tracing: within 4.5 standard errors of the difference. Those
+    # are at most max_se of L00 (first, second reflection), so that a bias of 5 % (first) or 15 %
+    # (second) shows, and a third of that with 8x the samples (slow): a missing MIS weight on the
+    # gather ray's emitter hits, the second reflection's direct light counted twice or a gather ray
+    # that is not cosine-distributed would be 50 % or more.
+    scene = load(tmp_path, CORNER)
+    face = 8
+    runs = [ref.capture(scene, [0], face, 1, 1, seed, True) for seed in range(seeds)]
+    est = np.stack([np.stack([r["indirect"][0], r["second"][0]]) for r in runs])    # (seeds, 2, 9, 3)
+    bf = path_traced_reflections(scene, face, paths, np.random.default_rng(5))       # (2, 16, 9, 3)
+    m_est, se_est = est.mean(axis=0), est.std(axis=0, ddof=1) / math.sqrt(seeds)
+    m_bf, se_bf = bf.mean(axis=1), bf.std(axis=1, ddof=1) / math.sqrt(bf.shape[1])
+    se = np.hypot(se_est, se_bf)
+    for k, what in enumerate(("first reflection", "second reflection")):
+        l00 = np.abs(m_bf[k, 0]).min()
+        assert (se[k, 0] < max_se[k] * np.abs(m_bf[k, 0])).all(), \
+            f"{what}: the standard error ({se[k, 0] / np.abs(m_bf[k, 0])} of L00) is too large to see a bias"
+        z = np.abs(m_est[k] - m_bf[k]) / np.maximum(se[k], 1e-6 * l00)
+        assert z.max() < 4.5, f"{what}: {z.max():.2f} standard errors apart at {np.unravel_index(z.argmax(), z.shape)}"
+    assert (m_bf[1, 0] > 0.02 * m_bf[0, 0]).all(), "the second reflection is more than rounding"

@@ -244,3 +244,52 @@ def test_gltf_that_emits_nothing_warns_and_the_wrapping_it_suggests_works(tmp_pa
                       RunOptions(brick_probes=None))
     assert vol.coeffs[..., 0, :].max() > 0, "the sky lights the probes"
     assert [m.name for m in scene.materials] == ["level.glb/grey"], "the glTF's own material is kept"
+
+
+def test_noise_estimate_matches_the_spread_over_seeds(tmp_path):
+    # meta.noise (half the spread of the two checkerboard half-sample estimates of each probe's
+    # reflected light) against the noise measured directly: the spread of the indirect layer over
+    # 8 seeds. A lamp, a sky and two walls give light of all kinds (MIS, final gather, bounces).
+    scene = load_scene(write_scene(tmp_path, """
+[[material]]
+name = "grey"
+albedo = [0.7, 0.6, 0.5]
+[[material]]
+name = "lamp"
+albedo = [0.5, 0.5, 0.5]
+emission = [6, 5, 4]
+[[object]]
+shape = "quad"
+corner = [-1.3, 0, 1.2]
+edge1 = [2.5, 0, 0]
+edge2 = [0, 0, -2.4]
+material = "grey"
+[[object]]
+shape = "quad"
+corner = [-0.6, 0, -1.2]
+edge1 = [0, 1.4, 0]
+edge2 = [0, 0, 2.4]
+material = "grey"
+[[object]]
+shape = "quad"
+corner = [-0.2, 1.1, 0.3]
+edge1 = [0.5, 0, 0]
+edge2 = [0, 0, -0.6]
+material = "lamp"
+[sky]
+radiance = [0.3, 0.4, 0.5]
+[grid]
+min = [-0.3, 0.3, -0.5]
+max = [0.8, 0.9, 0.6]
+dims = [3, 2, 3]
+"""))
+    ind, est = [], []
+    for seed in range(8):
+        vol, report = bake(scene, BakeSettings.from_scene(scene, face_size=8, bounces=4, seed=seed, visibility_size=0))
+        ind.append(vol.indirect.reshape(-1, 27))
+        est.append(vol.meta["noise"]["median"])
+        assert vol.meta["noise"] == report.noise and report.noise["p90"] >= report.noise["median"] > 0
+    ind = np.array(ind)
+    measured = np.median(np.linalg.norm(ind.std(axis=0, ddof=1), axis=1) / np.linalg.norm(ind.mean(axis=0), axis=1))
+    # 8 seeds estimate a spread to about ±25 % per probe, the median over 18 probes to about ±10 %.
+    assert 0.75 < np.median(est) / measured < 1.33, (np.median(est), measured)

@@ -40,3 +40,17 @@ def test_cli_info(tmp_path, rng, capsys):
     assert "5 x 4 x 3 = 60 probes" in out and "invalid" in out
     assert cli.main(["info", str(path), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["probes"] == 60
+
+
+def test_cli_info_reports_the_bake_noise_and_rays_per_probe(tmp_path, rng, capsys):
+    path = tmp_path / "vol.exr"
+    random_volume(rng, meta={"noise": {"median": 0.0123, "p90": 0.0456, "of_total": 0.02},
+                             "traced_rays": 60 * 5000}).save(path)
+    assert cli.main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "noise         1.23 % median, 4.56 % p90" in out and "rays          5,000 traced per probe" in out
+    bad = tmp_path / "bad.exr"
+    random_volume(rng, meta={"noise": "loud", "traced_rays": True}).save(bad)   # not a bake's: no such lines
+    assert cli.main(["info", str(bad)]) == 0
+    out = capsys.readouterr().out
+    assert "  noise " not in out and "traced per probe" not in out

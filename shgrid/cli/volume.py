@@ -68,7 +68,15 @@ def cmd_info(args) -> int:
     print(f"  negative L    {info['probes_with_negative_radiance']} probes have directions where the order-2 "
           "radiance goes negative")
     print(f"  layers        {', '.join(info['layers'])}")
-    for key, value in sorted(info["meta"].items()):
+    meta = info["meta"]
+    noise = meta.get("noise")
+    if isinstance(noise, dict) and all(isinstance(noise.get(k), (int, float)) for k in ("median", "p90")):
+        print(f"  noise         {100 * noise['median']:.2f} % median, {100 * noise['p90']:.2f} % p90 over probes of "
+              "their reflected light (half the spread of two half-sample estimates: an upper estimate)")
+    traced = meta.get("traced_rays")
+    if isinstance(traced, (int, float)) and not isinstance(traced, bool) and info["probes"]:
+        print(f"  rays          {traced / info['probes']:,.0f} traced per probe (meta.traced_rays / probes)")
+    for key, value in sorted(meta.items()):
         print(f"  meta.{key:<8} {json.dumps(value) if not isinstance(value, str) else value}")
     return 0
 
