@@ -8,12 +8,19 @@
  *   miss         sky radiance                                          (total only)
  *   back face    black; counted toward the probe's back-face fraction
  *   front face   emission                                              (total only)
- *                + albedo/pi * E_direct(hit)          when DIRECT      (total and indirect)
+ *                + albedo/pi * E_direct(x)            when DIRECT      (total and indirect)
  *
- * E_direct is the irradiance at the hit point from the point, spot and directional lights (one
+ * E_direct is the irradiance at the hit point x from the point, spot and directional lights (one
  * shadow ray each), and from the emissive triangles and the sky by multiple importance sampling
- * (see direct_irradiance). Light reflected more than once is added by
- * kernels/bounce.cl from the previous bounce's volume, using the hit records written here.
+ * (see direct_light). One of its cosine-weighted samples (chosen at random among the
+ * LIGHT_SAMPLES strata) is the hit's final-gather ray: traced to its closest hit y whatever the
+ * scene has to sample, and where y is a front face the direct light is sampled there again (on
+ * the dimensions after DIM_SECOND): an unbiased estimate of the second reflection,
+ *
+ *   out_second   albedo_x albedo_y / pi * E_direct(y)                  (per texel)
+ *
+ * (a cosine-distributed gather ray: pi L(y) = albedo_y (E_direct(y) + E_ind(y))). Light reflected
+ * three times or more is added by kernels/bounce.cl from the previous bounce's volume at y alone.
  *
  * E_direct: kernels/direct.h. Random numbers are counter-based (rng.h) on (seed, global probe index, ray, sample, dimension):
  * the result does not depend on how probes are split into bricks or work-items.
@@ -24,13 +31,15 @@
  * lights: (L, 16) type (0 point, 1 spot, 2 directional), position, direction of travel, intensity
  * (W/sr) or irradiance (W/m^2), cos inner, cos outer, 0...; sky: (6, SKY_SIZE, SKY_SIZE, 3)
  * radiance (a constant sky is a 1 x 1 cube); probes: (B, 3).
- * Outputs per texel (B, 6 S^2, 3): total, indirect; per ray (B, 6 S^2 K^2): hit t, hit code
- * (triangle >= 0 front face, -1 miss, -2 - triangle back face), and for front hits a mask of the
- * 8 probes of the bake grid's cell around the hit (moved normal_offset along its normal) that see
- * it (bit = corner dx + 2 dy + 4 dz), traced once here and used by every bounce.
+ * Outputs per texel (B, 6 S^2, 3): total, indirect, second; per ray (B, 6 S^2 K^2): hit t, hit code
+ * (triangle >= 0 front face, -1 miss, -2 - triangle back face), the gather hit's code out_gcode
+ * (the same; -1 also where no gather ray was sent), and for lit gather hits a mask of the 8 probes
+ * of the bake grid's cell around y (moved normal_offset along its normal) that see y (bit =
+ * corner dx + 2 dy + 4 dz) and the gather record out_gather (B, 6 S^2 K^2, 9): y, y's unit normal
+ * facing the gather ray, albedo_x albedo_y / pi; traced once here and used by every bounce.
  *
  * Materials (MATERIALS=1, kernels/material.h): albedo and emission are evaluated at each hit
- * point (textures, vertex colours); alpha holes are skipped by every ray; a double-sided
+ * point, gather hits included (textures, vertex colours); alpha holes are skipped by every ray; a double-sided
  * material's back side is a front side, shaded with the flipped normal, and is no back face. Each
  * ray then also records out_shade (B, 6 S^2 K^2, 4): the hit's albedo and the side of its normal
  * (+1 front, -1 the back of a double-sided surface; zeros for misses and back faces), which is

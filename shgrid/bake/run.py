@@ -3,16 +3,23 @@
 The data's way:
 
 1. **Capture** (``capture.py``, ``kernels/capture.cl``), once, in bricks of probes: every probe
-   sees the sky, emitters and the direct light reflected at its hits; the texel maps are projected
-   onto SH at once and each ray's hit is kept for the bounces.
+   sees the sky, emitters and the direct light reflected at its hits, and through each hit's
+   final-gather ray (one of its cosine samples, traced on to its hit y, where the direct light is
+   sampled again) the second reflection; the texel maps are projected onto SH at once and each
+   ray's gather hit is kept for the bounces.
 2. **Delta lights at the probe** (``capture.py``): point, spot and directional lights, added
    analytically with a shadow ray.
-3. **Bounces** (``bounce.py``, ``kernels/bounce.cl``): each re-uses the hits and gathers the
-   previous bounce's *indirect* volume (light reflected by surfaces only), so nothing is counted twice.
+3. **Bounces** (``bounce.py``, ``kernels/bounce.cl``): each re-uses the gather hits and reads the
+   previous bounce's *indirect* volume (light reflected by surfaces only) there, two reflections
+   past the probe, so nothing is counted twice and the volume's own interpolation error reaches
+   the probes attenuated by two albedos (a final gather as in Jensen 1996, "Global illumination
+   using photon maps", with the volume in the photon map's place; DDGI reads it at the first hit).
 
 ``bounces`` counts surface reflections between an emitter (light, emissive surface, sky) and the
-probe: 0 = probes see only emitters and the sky, 1 = direct lighting, b = b − 1 inter-reflections;
-``"auto"`` iterates until the volume changes by less than ``tolerance`` (0.1 %).
+probe: 0 = probes see only emitters and the sky, 1 = direct lighting, b = b − 1 inter-reflections.
+The capture gives reflections 1 and 2, each bounce pass two more (a fixed odd count starts from
+reflection 1 alone: 3 = 1 + 2 + the volume of 1 read at the gather hits); ``"auto"`` iterates
+until the volume changes by less than ``tolerance`` (0.1 %).
 
 Every random number is a function of (seed, probe, ray, sample): the same inputs give a
 bit-identical volume, whatever the brick size or the runner (``runners.py``).

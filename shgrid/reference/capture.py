@@ -3,8 +3,10 @@
 Also mirrors what that kernel includes: the counter-based random numbers of ``kernels/rng.h``
 (the same integer hash, so the same seeds give the same jitter and light samples), the probe rays
 of ``kernels/probe_rays.h``, the direct light of ``kernels/direct.h`` (point, spot and directional
-lights with shadow rays; emitters and sky by multiple importance sampling) and the cell location
-of ``kernels/volume_sample.h``; and the host's parts of the capture in ``shgrid.bake``: the
+lights with shadow rays; emitters and sky by multiple importance sampling), the final-gather ray
+of every lit hit (one of those cosine samples, traced on to its hit y, with the direct light
+sampled again at y: the second reflection, :func:`gather`) and the cell location of
+``kernels/volume_sample.h``; and the host's parts of the capture in ``shgrid.bake``: the
 projection of the texel maps onto SH, the back-face fraction, the octahedral distance maps and
 the delta lights seen at the probe. Rays are traced brute force (:mod:`shgrid.reference.tracer`).
 
