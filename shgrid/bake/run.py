@@ -184,7 +184,10 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
         t0 = time.perf_counter()
         direct = s.bounces == "auto" or s.bounces >= 1
         caps = runner.capture(bricks, direct)
-        cat = lambda key: np.concatenate([c[key] for c in caps])  # noqa: E731
+
+        def cat(key):
+            return np.concatenate([c[key] for c in caps])
+
         const_total, r1, r2, backface = cat("total"), cat("indirect"), cat("second"), cat("backface")
         halves1, halves2 = cat("halves"), cat("halves_second")
         visibility = cat("visibility") if s.visibility_size else None
