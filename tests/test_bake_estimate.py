@@ -30,7 +30,10 @@ def test_brick_size_bounds_memory(tmp_path):
     scene = load_scene(SCENES / "furnace.toml")
     s = BakeSettings.from_scene(scene, face_size=16)
     small, large = estimate(scene, s, brick_probes=1), estimate(scene, s, brick_probes=27)
-    assert small["memory"] < large["memory"] and small["disk"] == large["disk"]
+    assert small["memory"] < large["memory"]
+    # the same data on disk; more bricks only add their files' headers (a few KiB a brick)
+    extra = small["probes"] - -(-large["probes"] // 27)
+    assert 0 < small["disk"] - large["disk"] <= 4096 * extra
     assert (small["brick"], large["brick"]) == (1, 27)
     # Without a brick size: as many probes as fit the ray budget, at least one, at most the grid.
     assert brick_size(scene, s) == min(scene.grid.count, BRICK_RAY_BUDGET // (6 * 16**2))
@@ -93,7 +96,7 @@ def test_disk_estimates_cover_what_a_bake_writes(tmp_path):
     assert cli.main(["bake", str(SCENES / "furnace.toml"), "-o", str(out), "--face-size", "4", "--bounces", "3",
                      "--brick", "4", "--keep-checkpoint"]) == 0
     bricks = sum(p.stat().st_size for p in (tmp_path / "v.exr.checkpoint").iterdir() if p.name != "manifest.json")
-    # The checkpoint's estimate leaves the .npy/.npz headers out (under 1 KiB a file); the volume's is a bound.
+    # The checkpoint's estimate leaves the .npy headers out (under 1 KiB a file); the volume's is a bound.
     files = len(list((tmp_path / "v.exr.checkpoint").iterdir())) - 1
     assert est["disk"] <= bricks <= est["disk"] + 1024 * files, (est["disk"], bricks)
     assert out.stat().st_size <= est["volume"]

@@ -8,6 +8,7 @@ from ..core.errors import ShgridError
 from ..core.fileio import format_bytes, free_bytes
 from ..trace.materials import needs_per_hit
 from .capture import RAY_DTYPE, RAY_SHADE_DTYPE
+from .store import CAPTURE_ARRAYS
 from ..scene.bake_settings import BakeSettings
 
 BRICK_RAY_BUDGET = 1 << 22  # rays per brick (a brick's texel maps and hit records stay small)
@@ -37,10 +38,19 @@ def estimate(scene, s: BakeSettings, brick_probes: int | None = None, half: bool
     per_probe = 8 * 27 * 8 + o2 * 2 * 4 + 128 + 8       # coefficient arrays, visibility, records
     ray_bytes = (RAY_SHADE_DTYPE if needs_per_hit(scene) else RAY_DTYPE).itemsize
     per_brick_ray = ray_bytes * 2 + 2 * 12 / s.texel_samples**2  # rays (+ device copy), maps
-    passes = max(0, (s.max_bounces if s.bounces == "auto" else s.bounces) - 1)
-    # A capture holds total, indirect (27 floats each), the back-face fraction and the visibility map
-    # of every probe; the files' .npy/.npz headers (under 1 KiB a brick file) are left out.
-    checkpoint = n * rays_per_probe * ray_bytes + n * (2 * 27 * 4 + 4 + o2 * 2 * 4) + passes * n * 27 * 4
+    # The capture gives reflections 1 and 2 (an odd count starts from 1 alone); each bounce pass adds
+    # two (run.py).
+    target = s.max_bounces if s.bounces == "auto" else s.bounces
+    passes = max(0, -(-(target - (1 if target % 2 else 2)) // 2))
+    # A capture holds total, indirect, second and the two half-sample projections of indirect and of
+    # second (7 x 27 float64), the back-face fraction and the visibility map of every probe; a bounce
+    # pass its light and its two halves (3 x 27 float64). A capture .npz also carries the counts and
+    # the saved maps: 6 members more, each with its zip entry and .npy header (about 250 bytes); the
+    # .npy files' own headers (128 bytes) are left out.
+    members = len(CAPTURE_ARRAYS) + 6
+    captures = -(-n // brick)
+    checkpoint = (n * rays_per_probe * ray_bytes + n * (7 * 27 * 8 + 8 + o2 * 2 * 4) + captures * members * 240
+                  + passes * n * 3 * 27 * 8)
     volume = n * ((2 * 27 + 1) * (2 if half else 4) + o2 * 2 * 4) + 65536  # + header and offset tables
     return {"memory": int(n * per_probe + brick * rays_per_probe * per_brick_ray + 9 * 4 * rays_per_probe),
             "disk": int(checkpoint), "volume": int(volume), "probes": n, "brick": brick}

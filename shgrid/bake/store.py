@@ -22,6 +22,7 @@ from ..core.fileio import NO_ROOM, atomic_output, fsync_folder, out_of_space, sh
 
 MANIFEST = "manifest.json"
 BRICKS = "bricks"  # the manifest's record of finished brick files: name -> {"sha256", "bytes"}
+CAPTURE_ARRAYS = ("total", "indirect", "second", "halves", "halves_second", "backface")  # of capture_brick
 
 
 class Store:
@@ -164,21 +165,25 @@ class Store:
 
     def save_capture(self, i, cap):
         self.save_array(f"rays_{i:05d}.npy", cap["rays"])  # first: the .npz marks the brick done
-        arrays = {k: cap[k] for k in ("total", "indirect", "backface")}
+        arrays = {k: cap[k] for k in CAPTURE_ARRAYS}
         if cap["visibility"] is not None:
             arrays["visibility"] = cap["visibility"]
         arrays["front_hits"] = np.array(cap["front_hits"])
+        arrays["gather_hits"] = np.array(cap["gather_hits"])
         arrays["map_probes"] = np.array(sorted(cap["maps"]), np.int64)
         arrays["maps"] = np.array([cap["maps"][p] for p in sorted(cap["maps"])], np.float32)
+        arrays["maps_second"] = np.array([cap["maps_second"][p] for p in sorted(cap["maps"])], np.float32)
         size = sum(np.asarray(a).nbytes + 256 for a in arrays.values())  # members and their headers
         self._commit(f"capture_{i:05d}.npz", lambda f: np.savez(f, **arrays), size)
 
     def load_capture(self, i):
         with np.load(self._file(f"capture_{i:05d}.npz"), allow_pickle=False) as d:
-            cap = {k: d[k] for k in ("total", "indirect", "backface")}
+            cap = {k: d[k] for k in CAPTURE_ARRAYS}
             cap["visibility"] = d["visibility"] if "visibility" in d.files else None
             cap["front_hits"] = int(d["front_hits"])
+            cap["gather_hits"] = int(d["gather_hits"])
             cap["maps"] = {int(p): m for p, m in zip(d["map_probes"], d["maps"])}
+            cap["maps_second"] = {int(p): m for p, m in zip(d["map_probes"], d["maps_second"])}
         return cap
 
     def remove(self):
