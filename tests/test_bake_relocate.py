@@ -104,7 +104,8 @@ def test_candidates_stay_in_the_cell():
 
 
 def test_bounce_of_moved_probes_matches_mirror(room):
-    # The bounce rays start at the moved probes (the brick's positions), as the mirror's do.
+    # The bounces read the volume at the final-gather hits the capture recorded from the moved
+    # probes (and blend the probes that see them from their moved positions), as the mirror does.
     s = BakeSettings.from_scene(room, **SETTINGS)
     ctx = bake_context(room, s)
     n = room.grid.count
@@ -114,8 +115,8 @@ def test_bounce_of_moved_probes_matches_mirror(room):
     g, _ = bounce_brick(room, s, 0, n, cap["rays"], probe_records(cap["indirect"], validity), nearest)
     r = cap["rays"]
     m = ref_bounce.bounce(room, cap["indirect"].astype(np.float32), validity.astype(np.float32), nearest,
-                          np.arange(n), r["t"].reshape(n, -1), r["code"].reshape(n, -1), r["mask"].reshape(n, -1),
-                          s.face_size, s.texel_samples, s.seed, relocation=ctx.offsets)
+                          r["gcode"].reshape(n, -1), r["mask"].reshape(n, -1), r["gather"].reshape(n, -1, 9),
+                          s.face_size, s.texel_samples)
     scale = np.abs(m["coeffs"]).max()
     assert scale > 0 and ctx.offsets.any()
-    np.testing.assert_allclose(g, m["coeffs"], rtol=0, atol=10 * RTOL_PROJECT * scale)
+    np.testing.assert_allclose(g[:, 0], m["coeffs"], rtol=0, atol=10 * RTOL_PROJECT * scale)

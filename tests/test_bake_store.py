@@ -312,12 +312,13 @@ def test_a_brick_with_no_room_stops_the_bake_keeps_the_others_and_resumes(tmp_pa
 def test_a_manifest_with_no_room_drops_its_brick_and_keeps_the_old_manifest(tmp_path, small_reference, monkeypatch,
                                                                             capsys):
     out = tmp_path / "v.exr"
-    args = ["bake", FURNACE, "-o", str(out), *SMALL_BAKE, "--keep-checkpoint"]
+    # Bricks of one probe (the same volume, whatever the brick size): a bounce brick is smaller than
+    # the manifest, so the first one is written and the manifest that records it cannot be.
+    args = ["bake", FURNACE, "-o", str(out), *SMALL_BAKE, "--brick", "1", "--keep-checkpoint"]
     ckpt = tmp_path / "v.exr.checkpoint"
     real, before = runners.bounce_brick, {}
     with file_size_limit() as set_limit:
         def bounce_then_limit(*a, **k):
-            # Bounce bricks are smaller than the manifest: the first one is written, its manifest cannot be.
             if not before:
                 before["manifest"] = (ckpt / "manifest.json").read_bytes()
                 set_limit(len(before["manifest"]))
@@ -362,7 +363,8 @@ def test_a_volume_with_no_room_keeps_every_brick_and_resume_only_writes_it(tmp_p
                         rf"{re.escape(str(ckpt))}, so it only writes the volume", line), line
     assert sorted(os.listdir(tmp_path)) == ["v.exr.checkpoint"]  # no volume, no temporary, the checkpoint
     names = assert_checkpoint_whole(ckpt)
-    assert sum(n.startswith("capture_") for n in names) == 7 and sum(n.startswith("bounce_") for n in names) == 14
+    # 7 bricks; 3 bounces: the capture gives reflection 1, one bounce pass reflections 2 and 3
+    assert sum(n.startswith("capture_") for n in names) == 7 and sum(n.startswith("bounce_") for n in names) == 7
     monkeypatch.setattr(fileformat, "write_volume", real)
     captured, bounced = counting(monkeypatch, "capture_brick"), counting(monkeypatch, "bounce_brick")
     assert cli.main([*args, "--resume"]) == 0

@@ -49,7 +49,7 @@ class BounceLaunch:
         cl.run(kernel, queue, (items,), (1,) if cl.is_cpu() else None).wait()
 
 def bounce_brick(scene, s: BakeSettings, b0: int, b1: int, rays, records, nearest, wanted=frozenset()):
-    """One more reflection for probes [b0, b1).
+    """Two more reflections for probes [b0, b1) (reflections m + 1, m + 2 from the gather hits).
 
     Parameters
     ----------
