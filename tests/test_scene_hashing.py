@@ -71,6 +71,8 @@ def test_content_hash_follows_content_not_path(tmp_path):
                    body.replace('material = "white"\n', 'material = "white"\ntranslate = [0, 1e-3, 0]\n')):
         c = load_quiet(write_scene(tmp_path, change, name="c.toml"))
         assert c.content_hash != a.content_hash, change
+        # without the bake settings (what a path-traced truth depends on): only the [bake] changes hash alike
+        assert (content_hash(c, bake=False) == content_hash(a, bake=False)) == ("[bake]" in change), change
 
 
 QUAD = ('[[object]]\nshape = "quad"\ncorner = [0, 0, 0]\nedge1 = [1, 0, 0]\nedge2 = [0, 1, 0]\nmaterial = "m"\n'

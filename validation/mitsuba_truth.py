@@ -86,6 +86,7 @@ from shgrid.core import sh  # noqa: E402
 from shgrid.core.cubemap import direction_to_texel, face_axes, texel_solid_angles  # noqa: E402
 from shgrid.core.errors import ShgridError  # noqa: E402
 from shgrid.scene import load_scene  # noqa: E402
+from shgrid.scene.hashing import content_hash  # noqa: E402
 
 DEFAULT_VARIANT = "llvm_ad_rgb"
 LUMA = np.array([0.2126, 0.7152, 0.0722])  # Rec. 709 luminance weights
@@ -702,7 +703,8 @@ def main(argv=None) -> int:
         rel = sey / np.maximum(np.abs(y), 1e-30)
         settings = {
             "scene": scene_reference(args.scene), "scene_name": truth.scene.name,
-            "content_hash": truth.scene.content_hash, "points": args.points, "seed": args.seed,
+            "content_hash": truth.scene.content_hash, "light_hash": content_hash(truth.scene, bake=False),
+            "points": args.points, "seed": args.seed,
             "target": args.target, "min_spp": args.min_spp, "max_spp": args.max_spp, "spp_pass": args.spp_pass,
             "integrator": {"type": "path", "max_depth": args.max_depth, "rr_depth": truth.rr_depth},
             "variant": args.variant, "mitsuba": truth.mi.__version__,

@@ -238,6 +238,17 @@ def scene_for(truth: dict, args):
     return load_scene(args.scene or resolve_scene(truth["settings"]["scene"]))
 
 
+def scene_changed(scene, settings: dict) -> bool:
+    """Whether ``scene`` is not the scene the truth was computed for: its geometry, materials,
+    lights, sky or grid differ (``light_hash``; the bake settings, whose defaults change between
+    versions, decide no truth). A truth without ``light_hash`` is compared whole (``content_hash``)."""
+    from shgrid.scene.hashing import content_hash
+
+    if "light_hash" in settings:
+        return content_hash(scene, bake=False) != settings["light_hash"]
+    return scene.content_hash != settings.get("content_hash", scene.content_hash)
+
+
 def query_scene(truth: dict, args):
     """The scene for leak="trace" / direct="exact" queries (None when neither is asked for)."""
     if args.leak != "trace" and args.direct != "exact":
@@ -254,7 +265,7 @@ def ideal_figures(truth_data: dict, args, log) -> list:
     settings = truth_data["settings"]
     scene_path = args.scene or mt.resolve_scene(settings["scene"])
     tr = mt.Truth(scene_path, args.variant, args.threads)
-    if tr.scene.content_hash != settings.get("content_hash", tr.scene.content_hash):
+    if scene_changed(tr.scene, settings):
         log(f"warning: {scene_path} has changed since the truth was computed (content hash differs)")
     g = tr.scene.grid
     if args.dims:
@@ -347,8 +358,11 @@ def main(argv=None) -> int:
             f = errors(e, truth)
             f["outside"] = outside
             rows.append((os.path.basename(volume_path), f))
+            # The volume records its scene's hash with the bake settings: compared with the truth's
+            # scene file as it is now, and that file with the truth (scene_changed).
             baked = vol.meta.get("scene_hash") or vol.meta.get("content_hash")
-            if baked and baked != s.get("content_hash"):
+            here = scene if scene is not None else scene_for(truth, args)
+            if (baked and baked != here.content_hash) or scene_changed(here, s):
                 log(f"warning: {volume_path} was baked from a scene with another content hash than the truth's")
         e_floor = None
         if args.ideal:

@@ -37,12 +37,16 @@ def _has_extras(m) -> bool:
     return m.is_textured or m.alpha_mode != "OPAQUE" or m.double_sided
 
 
-def content_hash(scene) -> str:
+def content_hash(scene, bake: bool = True) -> str:
     """sha256 hex digest of what decides a bake of ``scene`` (not names, not file paths).
 
     Parameters
     ----------
     scene : shgrid.scene.model.Scene
+    bake : bool
+        Include the bake settings (default). Without them the digest covers what decides the light
+        at a point (geometry, materials, lights, sky, grid): what a path-traced truth depends on, so
+        that a changed default bake setting does not make a truth look like another scene's.
 
     Returns
     -------
@@ -78,8 +82,9 @@ def content_hash(scene) -> str:
     if sky.image is not None:
         put("sky_image", _arr(sky.image.shape, np.int64) + _arr(sky.image, np.float32))
     put("grid", json.dumps(scene.grid.to_dict(), sort_keys=True).encode())
-    bake = dict(scene.bake)
-    if bake.get("relocate") is True:   # the default: hashed as before the setting existed
-        del bake["relocate"]
-    put("bake", json.dumps(bake, sort_keys=True).encode())
+    if bake:
+        settings = dict(scene.bake)
+        if settings.get("relocate") is True:   # the default: hashed as before the setting existed
+            del settings["relocate"]
+        put("bake", json.dumps(settings, sort_keys=True).encode())
     return h.hexdigest()
