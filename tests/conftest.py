@@ -314,3 +314,39 @@ def mutated_bytes(sources, header: int, overwrite: int):
         return name, bytes(b)
 
     return strategy()
+
+
+# A corner under a lamp and a sky: a floor, a wall and a lamp facing down (its back a back face),
+# light of every kind the bake samples (emitter and sky by MIS, the final gather, bounces); add a [grid].
+LAMP_CORNER = """
+[[material]]
+name = "floor"
+albedo = [0.7, 0.6, 0.5]
+[[material]]
+name = "wall"
+albedo = [0.3, 0.6, 0.4]
+[[material]]
+name = "lamp"
+albedo = [0.5, 0.5, 0.5]
+emission = [6, 5, 4]
+[[object]]
+shape = "quad"
+corner = [-1.3, 0, 1.2]
+edge1 = [2.5, 0, 0]
+edge2 = [0, 0, -2.4]
+material = "floor"
+[[object]]
+shape = "quad"
+corner = [-0.6, 0, -1.2]
+edge1 = [0, 1.4, 0]
+edge2 = [0, 0, 2.4]
+material = "wall"
+[[object]]
+shape = "quad"
+corner = [-0.2, 1.1, 0.3]
+edge1 = [0.5, 0, 0]
+edge2 = [0, 0, -0.6]
+material = "lamp"
+[sky]
+radiance = [0.3, 0.4, 0.5]
+"""

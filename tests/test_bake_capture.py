@@ -16,7 +16,7 @@ from shgrid.io import exr
 from shgrid.reference import capture as ref
 from shgrid.scene import load_scene
 
-from conftest import RTOL_PROJECT
+from conftest import LAMP_CORNER, RTOL_PROJECT
 
 # t of a primary ray, float32 kernel vs float64: as in test_trace (measured ≤ 6e-7 here).
 RTOL_T = 1e-5
@@ -318,37 +318,7 @@ dims = [1, 1, 1]
 # A corner under a lamp and a sky: a floor, a wall, a lamp facing down (its back is a back face),
 # one probe. What the capture's estimator (emitters and sky by MIS, then the final-gather ray to y
 # with the direct light sampled again there) must average to: the brute-force path tracer below.
-CORNER = """
-[[material]]
-name = "floor"
-albedo = [0.7, 0.6, 0.5]
-[[material]]
-name = "wall"
-albedo = [0.3, 0.6, 0.4]
-[[material]]
-name = "lamp"
-albedo = [0.5, 0.5, 0.5]
-emission = [6, 5, 4]
-[[object]]
-shape = "quad"
-corner = [-1.3, 0, 1.2]
-edge1 = [2.5, 0, 0]
-edge2 = [0, 0, -2.4]
-material = "floor"
-[[object]]
-shape = "quad"
-corner = [-0.6, 0, -1.2]
-edge1 = [0, 1.4, 0]
-edge2 = [0, 0, 2.4]
-material = "wall"
-[[object]]
-shape = "quad"
-corner = [-0.2, 1.1, 0.3]
-edge1 = [0.5, 0, 0]
-edge2 = [0, 0, -0.6]
-material = "lamp"
-[sky]
-radiance = [0.3, 0.4, 0.5]
+CORNER = LAMP_CORNER + """
 [grid]
 min = [0.2, 0.45, 0.05]
 max = [0.2, 0.45, 0.05]

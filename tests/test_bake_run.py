@@ -16,7 +16,7 @@ from shgrid.core.errors import ShgridWarning
 from shgrid.scene import load_scene
 from shgrid.volume.volume import ProbeVolume
 
-from conftest import BLACK_FLOOR_AND_LIGHT, RTOL_FURNACE, SCENES, random_unit, write_scene
+from conftest import BLACK_FLOOR_AND_LIGHT, LAMP_CORNER, RTOL_FURNACE, SCENES, random_unit, write_scene
 
 def probe_irradiance(vol, normal=(0, 1, 0)):
     p = vol.grid.positions().reshape(-1, 3)
@@ -84,8 +84,8 @@ dims = [5, 2, 5]
     assert np.abs(e[d < 1.5] / true[d < 1.5] - 1).max() < 0.1
 
 
-def test_probe_inside_a_closed_box_is_invalid(tmp_path):
-    scene = load_scene(write_scene(tmp_path, """
+# Two probes under a sky; the one at x = 1 stands inside a closed box.
+BOXED_PROBE = """
 [[material]]
 name = "grey"
 albedo = [0.5, 0.5, 0.5]
@@ -100,7 +100,11 @@ radiance = [1, 1, 1]
 min = [0, 0, 0]
 max = [1, 0, 0]
 dims = [2, 1, 1]
-"""))
+"""
+
+
+def test_probe_inside_a_closed_box_is_invalid(tmp_path):
+    scene = load_scene(write_scene(tmp_path, BOXED_PROBE))
     vol, report = bake(scene, BakeSettings.from_scene(scene, face_size=8, bounces=1, relocate=False))
     assert vol.validity.reshape(-1).tolist() == [1.0, 0.0]
     assert report.invalid_probes == 1 and vol.relocation is None
@@ -253,22 +257,7 @@ def test_gltf_that_emits_nothing_warns_and_the_wrapping_it_suggests_works(tmp_pa
 
 def test_cli_no_relocate(tmp_path, capsys):
     # --no-relocate: a probe inside a closed box stays there (invalid), recorded in the settings.
-    scene = write_scene(tmp_path, """
-[[material]]
-name = "grey"
-albedo = [0.5, 0.5, 0.5]
-[[object]]
-shape = "box"
-min = [0.9, -0.1, -0.1]
-max = [1.1, 0.1, 0.1]
-material = "grey"
-[sky]
-radiance = [1, 1, 1]
-[grid]
-min = [0, 0, 0]
-max = [1, 0, 0]
-dims = [2, 1, 1]
-""")
+    scene = write_scene(tmp_path, BOXED_PROBE)
     for flag, invalid, moved in (([], 0, 1), (["--no-relocate"], 1, 0)):
         out = tmp_path / "v.exr"
         assert cli.main(["bake", str(scene), "-o", str(out), "--face-size", "4", "--bounces", "1", "--force",
@@ -282,35 +271,8 @@ dims = [2, 1, 1]
 def test_noise_estimate_matches_the_spread_over_seeds(tmp_path):
     # meta.noise (half the spread of the two checkerboard half-sample estimates of each probe's
     # reflected light) against the noise measured directly: the spread of the indirect layer over
-    # 8 seeds. A lamp, a sky and two walls give light of all kinds (MIS, final gather, bounces).
-    scene = load_scene(write_scene(tmp_path, """
-[[material]]
-name = "grey"
-albedo = [0.7, 0.6, 0.5]
-[[material]]
-name = "lamp"
-albedo = [0.5, 0.5, 0.5]
-emission = [6, 5, 4]
-[[object]]
-shape = "quad"
-corner = [-1.3, 0, 1.2]
-edge1 = [2.5, 0, 0]
-edge2 = [0, 0, -2.4]
-material = "grey"
-[[object]]
-shape = "quad"
-corner = [-0.6, 0, -1.2]
-edge1 = [0, 1.4, 0]
-edge2 = [0, 0, 2.4]
-material = "grey"
-[[object]]
-shape = "quad"
-corner = [-0.2, 1.1, 0.3]
-edge1 = [0.5, 0, 0]
-edge2 = [0, 0, -0.6]
-material = "lamp"
-[sky]
-radiance = [0.3, 0.4, 0.5]
+    # 8 seeds, in the lamp corner (tests/conftest.py).
+    scene = load_scene(write_scene(tmp_path, LAMP_CORNER + """
 [grid]
 min = [-0.3, 0.3, -0.5]
 max = [0.8, 0.9, 0.6]
