@@ -53,3 +53,20 @@ def test_corner_order():
     # On the box's upper face the last cell is [n - 2, n - 1], at fraction 1.
     top = grid.locate([[4, 3, 2]])
     assert top.corners[0, 0] == grid.flat_index(3, 2, 1) and (top.fractions == 1).all() and not top.outside[0]
+
+
+@pytest.mark.parametrize("spacing", [7e-200, 1e-9])
+def test_a_tiny_spacing_is_refused_in_one_line(spacing):
+    # Found by the scene-grammar fuzz: 7e-200 m made counts of 200 digits, and the GiB estimate overflowed.
+    from shgrid.core.errors import ShgridError
+
+    with pytest.raises(ShgridError, match=r"^grid spacing .* m makes more than 67,108,864 probes along x \(1 m\); "
+                                          r"use a larger spacing$"):
+        Grid.from_spacing((0, 0, 0), (1, 1, 1), spacing)
+
+
+def test_a_huge_count_names_its_size():
+    from shgrid.core.errors import ShgridError
+
+    with pytest.raises(ShgridError, match=r"make 1,000,000,000,000,000,000,000,000,000,000 probes \(about [\d,]+ GiB"):
+        Grid((0, 0, 0), (1, 1, 1), (10**10, 10**10, 10**10))

@@ -93,7 +93,7 @@ class Grid:
         if math.prod(dims) > MAX_PROBES:  # refused before anything is allocated
             n = math.prod(dims)
             raise ShgridError(
-                f"grid dims {dims} make {n:,} probes (about {n * VOLUME_BYTES_PER_PROBE / 2**30:,.0f} GiB for "
+                f"grid dims {dims} make {n:,} probes (about {n * VOLUME_BYTES_PER_PROBE // 2**30:,} GiB for "
                 f"the volume alone), more than {MAX_PROBES:,}; use fewer probes (a larger spacing)"
             )
         object.__setattr__(self, "bounds_min", tuple(float(x) for x in lo))
@@ -107,6 +107,10 @@ class Grid:
         if not (isinstance(spacing, (int, float)) and math.isfinite(spacing) and spacing > 0):
             raise ShgridError(f"grid spacing must be a positive number of metres, got {spacing!r}")
         ext = hi - lo
+        for axis, e in zip("xyz", ext):  # before the counts: 1e-200 m would make numbers of 200 digits
+            if e / spacing > MAX_PROBES:
+                raise ShgridError(f"grid spacing {spacing:g} m makes more than {MAX_PROBES:,} probes along {axis} "
+                                  f"({e:g} m); use a larger spacing")
         dims = tuple(1 if e <= 0 else max(2, int(math.ceil(e / spacing - 1e-9)) + 1) for e in ext)
         return cls(tuple(lo), tuple(hi), dims)
 
