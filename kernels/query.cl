@@ -11,10 +11,11 @@
  * test measures from the moved probes); positions, normals: (N, 3) (normals
  * normalised here); out: (N, 3);
  * outside: 2 counters, points outside the box and points with a bad position or normal (the host
- * then finds and names them); order: with use_order, positions and normals come sorted by
- * query_scatter below and the result of point i goes to out[order[i]], its index in the input
- * (unused when use_order is 0). Each point's result is computed alone, so the visiting order
- * changes no bit of it. With VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments);
+ * then finds and names them); with use_order, positions and normals come in visiting order
+ * (query_scatter below), out takes the results in that same order and query_gather puts them
+ * back at the points' own indices (order, the input index of each slot, is read by
+ * kernels/query_scene.cl only, for its seeds). Each point's result is computed alone, so the
+ * visiting order changes no bit of it. With VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments);
  * float64 mirror: shgrid/reference/query.py.
  */
 #include "leak.h"
@@ -66,7 +67,7 @@ __kernel void query(__global const volume_record_t *restrict records,
         float4 a8;
         volume_blend_cell(records, nearest, g, &cell, use_extra ? extra : 0, leak_mode != LEAK_NONE,
                           &ar, &ag, &ab, &a8);
-        query_store(out, use_order ? order[i] : i, volume_irradiance(ar, ag, ab, a8, u[0], u[1], u[2], sigma1, sigma2), clamp_negative);
+        query_store(out, i, volume_irradiance(ar, ag, ab, a8, u[0], u[1], u[2], sigma1, sigma2), clamp_negative);
         cell = next;
         out_now = out_next;
         for (int k = 0; k < 3; ++k) {
@@ -84,10 +85,13 @@ __kernel void query(__global const volume_record_t *restrict records,
  * gives each point its bucket (from its position, clamped to the box) and counts the buckets of
  * each of the ranges of `range` consecutive points; query_offsets turns the counts into the first
  * slot of each (bucket, range) pair, buckets in flat order i + bnx (j + bny k), ranges in order;
- * query_scatter puts each point's index, position and normal in its slot. order is then the
- * stable sort of the points by bucket (mirror: shgrid.reference.query.visiting_order).
- * keys, order: (N,) int; counts: (ranges, bnx bny bnz) int. The host skips all of it where a
- * sample of the points shows them already in long runs per bucket (as a mesh's vertices come). */
+ * query_scatter puts each point's index, position and normal in its slot and overwrites the
+ * point's key with its slot. order is then the stable sort of the points by bucket (mirror:
+ * shgrid.reference.query.visiting_order), keys its inverse, which query_gather reads to put the
+ * results, written by the query in visiting order, back in the input's order: random reads there
+ * cost less than the query's random writes did (15 against 50 ns a point, random points in a 64^3
+ * volume). keys, order: (N,) int; counts: (ranges, bnx bny bnz) int. The host skips all of it
+ * where a sample of the points shows them already in long runs per bucket (as a mesh's vertices come). */
 __kernel void query_buckets(__global const float *restrict positions,
                             const float lx, const float ly, const float lz,
                             const float hx, const float hy, const float hz,
@@ -127,7 +131,7 @@ __kernel void query_offsets(__global int *restrict counts, const int buckets, co
         }
 }
 
-__kernel void query_scatter(__global const int *restrict keys, __global int *restrict counts,
+__kernel void query_scatter(__global int *restrict keys, __global int *restrict counts,
                             const int buckets, const int n, const int range,
                             __global const float *restrict positions, __global const float *restrict normals,
                             __global int *restrict order, __global float *restrict sorted_positions,
@@ -139,9 +143,24 @@ __kernel void query_scatter(__global const int *restrict keys, __global int *res
     for (int i = r * range; i < i1; ++i) {
         const int s = slot[keys[i]]++;
         order[s] = i;
+        keys[i] = s;
         for (int k = 0; k < 3; ++k) {
             sorted_positions[3 * s + k] = positions[3 * i + k];
             sorted_normals[3 * s + k] = normals[3 * i + k];
         }
+    }
+}
+
+/* out[i] = sorted[slot[i]]: the results, computed in visiting order, back at the points' own
+ * indices (slot: query_scatter's keys), QUERY_POINTS_PER_ITEM points a work-item. */
+__kernel void query_gather(__global const int *restrict slot, __global const float *restrict sorted,
+                           __global float *restrict out, const int n)
+{
+    const int i0 = get_global_id(0) * QUERY_POINTS_PER_ITEM;
+    const int i1 = VS_MINI(i0 + QUERY_POINTS_PER_ITEM, n);
+    for (int i = i0; i < i1; ++i) {
+        const int s = slot[i];
+        for (int k = 0; k < 3; ++k)
+            out[3 * i + k] = sorted[3 * s + k];
     }
 }

@@ -8,7 +8,8 @@
  * seed: of the light samples, counter-based on (seed, point, sample); then the material buffers
  * (MAT_PARAMS, kernels/material.h): leak rays and shadow rays skip alpha holes. Points are
  * read in visiting order (slot) when use_order, sorted as kernels/query.cl does, and each result
- * goes to the point's own index order[slot], which also seeds its samples.
+ * goes to out[slot] as there (kernels/query.cl's query_gather puts it back at the point's own
+ * index); order[slot], that index, seeds the point's samples.
  */
 #include "direct.h"
 #include "leak.h"
@@ -38,7 +39,7 @@ __kernel void query_scene(__global const volume_record_t *restrict records,
     const int slot = get_global_id(0);
     if (slot >= n)
         return;
-    const int i = use_order ? order[slot] : slot;   /* the point's own index: its result, its samples' seed */
+    const int i = use_order ? order[slot] : slot;   /* the point's own index: its samples' seed */
     float u[3], pt[3];
     if (!query_point(positions, normals, slot, normal_offset, u, pt))
         atomic_inc(outside + 1);
@@ -76,5 +77,5 @@ __kernel void query_scene(__global const volume_record_t *restrict records,
         e += direct_irradiance(nodes, blocks, block_tri, tris, tri_info, emissive, emissive_cdf, n_emissive,
                                lights, n_lights, sky, sky_black MAT_ARGS, (float3)(sx, sy, sz), (float3)(ux, uy, uz),
                                eps, seed, (uint)i, 0u);
-    query_store(out, i, e, clamp_negative);
+    query_store(out, slot, e, clamp_negative);
 }

@@ -4,8 +4,9 @@
 and runs the float64 mirror (:mod:`shgrid.reference.query`) or the kernels, in chunks of
 :data:`QUERY_CHUNK` points (any input length, memory bounded by the chunk); the quantity's albedo is
 applied last. The kernels visit each chunk's points bucket by bucket (a counting sort in
-``kernels/query.cl``, :func:`query_order`) so that neighbours share cached probes, and write each
-result at its point's own index: the order of the input is kept, and no bit changes. Queries that trace the level
+``kernels/query.cl``, :func:`query_order`) so that neighbours share cached probes, write the
+results in that order, and gather each back to its point's own index: the order of the input is
+kept, and no bit changes. Queries that trace the level
 (leak ``trace``, exact direct light) run ``kernels/query_scene.cl`` (:mod:`shgrid.volume.query_scene`,
 mirror :mod:`shgrid.reference.query_scene`) with the same arguments and then the scene's, the others
 ``query``.
@@ -74,6 +75,13 @@ def grid_values(g: Grid) -> list:
     """lx ly lz, hx hy hz (float32), nx ny nz (int32): the grid as the kernels take it."""
     return [*(np.float32(v) for v in g.bounds_min), *(np.float32(v) for v in g.bounds_max),
             *(np.int32(d) for d in g.dims)]
+
+
+def launch_size(count: int, per_item: int, local) -> tuple[int]:
+    """The global size for ``count`` points, ``per_item`` a work-item, in whole work-groups of ``local``."""
+    step = local[0] if local else 1
+    items = -(-count // per_item)
+    return (-(-items // step) * step,)
 
 
 def query_defines(half: bool = False) -> dict:
@@ -244,11 +252,11 @@ class KernelQuery:
             self.counts = np.empty((BUCKET_RANGES, buckets), np.int32)
             self.keys = np.empty(max(chunk, 1), np.int32)
             self.order = np.empty(max(chunk, 1), np.int32)
-            self.sorted = np.empty((2, max(chunk, 1), 3), np.float32)  # positions, normals in visiting order
-            self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, self.sorted[0],
-                                                               self.sorted[1])]
+            # positions, normals and then results in visiting order
+            self.sorted = np.empty((3, max(chunk, 1), 3), np.float32)
+            self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, *self.sorted)]
             self.order_kernels = [cl.kernel("query.cl", name, query_defines())
-                                  for name in ("query_buckets", "query_offsets", "query_scatter")]
+                                  for name in ("query_buckets", "query_offsets", "query_scatter", "query_gather")]
         dummy = cl.to_device(np.zeros(1, np.int32))
         offsets = (np.zeros(3, np.float32) if volume.relocation is None
                    else np.ascontiguousarray(volume.relocation, np.float32))
@@ -285,16 +293,20 @@ class KernelQuery:
         dst = cl.to_device(dst_host, write=True)
         pbuf, nbuf = cl.to_device(pos), cl.to_device(nor)
         use_order = self.reorder and m > 1 and not self.in_runs(pos)
-        if use_order:  # the kernel reads the points sorted and writes each result at its own index
+        if use_order:  # the kernel reads the points sorted and writes the results in that order
             self.visit_order(pbuf, nbuf, m)
             pbuf, nbuf = self.bufs[3], self.bufs[4]
-        args = dataclasses.replace(self.base, positions=pbuf, normals=nbuf, out=dst, use_order=use_order, n=m)
+        args = dataclasses.replace(self.base, positions=pbuf, normals=nbuf, out=self.bufs[5] if use_order else dst,
+                                   use_order=use_order, n=m)
         self.kern.set_args(*args.values(), *self.scene_args)
         local = (64,) if cl.is_cpu() and not self.use_scene else ((1,) if cl.is_cpu() else None)
         per_item = 1 if self.use_scene else QUERY_POINTS_PER_ITEM  # query.cl: points per work-item
-        step = local[0] if local else 1
-        items = -(-m // per_item)
-        cl.run(self.kern, self.queue, (-(-items // step) * step,), local)
+        cl.run(self.kern, self.queue, launch_size(m, per_item, local), local)
+        if use_order:  # each result back at its point's index
+            gather = self.order_kernels[3]
+            gather.set_args(self.bufs[1], self.bufs[5], dst, np.int32(m))
+            local = (64,) if cl.is_cpu() else None
+            cl.run(gather, self.queue, launch_size(m, QUERY_POINTS_PER_ITEM, local), local)
         cl.read_back(self.queue, dst, dst_host)
         cl.read_back(self.queue, self.outside_buf, self.outside)
         if not direct:
@@ -313,10 +325,11 @@ class KernelQuery:
         return changes * COHERENT_RUN <= len(first)
 
     def visit_order(self, positions_buf, normals_buf, m: int) -> None:
-        """Enqueue the counting sort of kernels/query.cl that fills ``self.order`` for m points, and
-        ``self.sorted`` with their positions and normals in that order."""
-        counts, keys, order, spos, snor = self.bufs
-        buckets_k, offsets_k, scatter_k = self.order_kernels
+        """Enqueue the counting sort of kernels/query.cl that fills ``self.order`` for m points,
+        ``self.keys`` with its inverse (each point's slot) and ``self.sorted`` with their positions
+        and normals in that order."""
+        counts, keys, order, spos, snor, _ = self.bufs
+        buckets_k, offsets_k, scatter_k, _ = self.order_kernels
         nb = math.prod(self.bucket_dims)
         ranges = BUCKET_RANGES
         span = -(-m // ranges)
