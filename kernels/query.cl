@@ -18,6 +18,14 @@
  * visiting order changes no bit of it. With VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments);
  * float64 mirror: shgrid/reference/query.py.
  */
+/* PoCL's clang kept volume_locate and volume_blend_cell out of line here (a call each, the cell
+ * passed through the stack); forced inline, with the two points' cells in a pair of slots that
+ * swap roles instead of a struct copy a point, the kernel takes 13-15 % less time a point
+ * (median of 12 interleaved runs, 2^20 points sorted by cell, 64^3 volume, leak validity), with
+ * results unchanged to the bit. bounce.cl keeps the header's plain inline. */
+#ifdef __clang__
+#define VS_INLINE static inline __attribute__((always_inline))
+#endif
 #include "leak.h"
 
 #ifndef QUERY_POINTS_PER_ITEM
@@ -42,38 +50,35 @@ __kernel void query(__global const volume_record_t *restrict records,
     /* Several points per work-item, and point i + 1 located before point i is blended: PoCL's
      * per-work-item overhead was half a query's time, and locating ahead lets the core start on
      * the next point's (mostly uncached) probes sooner: 13 -> 16 Mpoints/s on random points in a
-     * 64^3 volume, 34 -> 46 with the probes in cache (benchmarks/bench_query.py). */
+     * 64^3 volume, 34 -> 46 with the probes in cache (benchmarks/bench_query.py). Point i's
+     * direction, moved position and cell are in slot c = (i - i0) & 1, point i + 1's in the other. */
     const int i0 = get_global_id(0) * QUERY_POINTS_PER_ITEM;
     const int i1 = VS_MINI(i0 + QUERY_POINTS_PER_ITEM, n);
     if (i0 >= i1)
         return;
     const volume_grid g = {lx, ly, lz, hx, hy, hz, nx, ny, nz};
-    float u[3], pt[3], un[3] = {0.0f, 1.0f, 0.0f}, ptn[3] = {0.0f, 0.0f, 0.0f};
-    volume_cell cell, next;
-    int bad = !query_point(positions, normals, i0, normal_offset, u, pt);
-    int out_now = volume_locate(g, pt[0], pt[1], pt[2], &cell), out_next = 0;
+    float u[2][3], pt[2][3];
+    volume_cell cells[2];
+    int outs[2];
+    int bad = !query_point(positions, normals, i0, normal_offset, u[0], pt[0]);
+    outs[0] = volume_locate(g, pt[0][0], pt[0][1], pt[0][2], &cells[0]);
     for (int i = i0; i < i1; ++i) {
+        const int c = (i - i0) & 1, nc = c ^ 1;
         if (i + 1 < i1) {
-            bad += !query_point(positions, normals, i + 1, normal_offset, un, ptn);
-            out_next = volume_locate(g, ptn[0], ptn[1], ptn[2], &next);
+            bad += !query_point(positions, normals, i + 1, normal_offset, u[nc], pt[nc]);
+            outs[nc] = volume_locate(g, pt[nc][0], pt[nc][1], pt[nc][2], &cells[nc]);
         }
-        if (out_now)
+        if (outs[c])
             atomic_inc(outside);
         float extra[8];
         const int use_extra = leak_mode == LEAK_VISIBILITY;
         if (use_extra)
-            visibility_weights(visibility, vis_size, probe_offsets, relocated, g, &cell, pt[0], pt[1], pt[2], u[0], u[1], u[2], extra);
+            visibility_weights(visibility, vis_size, probe_offsets, relocated, g, &cells[c], pt[c][0], pt[c][1], pt[c][2], u[c][0], u[c][1], u[c][2], extra);
         float8 ar, ag, ab;
         float4 a8;
-        volume_blend_cell(records, nearest, g, &cell, use_extra ? extra : 0, leak_mode != LEAK_NONE,
+        volume_blend_cell(records, nearest, g, &cells[c], use_extra ? extra : 0, leak_mode != LEAK_NONE,
                           &ar, &ag, &ab, &a8);
-        query_store(out, i, volume_irradiance(ar, ag, ab, a8, u[0], u[1], u[2], sigma1, sigma2), clamp_negative);
-        cell = next;
-        out_now = out_next;
-        for (int k = 0; k < 3; ++k) {
-            u[k] = un[k];
-            pt[k] = ptn[k];
-        }
+        query_store(out, i, volume_irradiance(ar, ag, ab, a8, u[c][0], u[c][1], u[c][2], sigma1, sigma2), clamp_negative);
     }
     if (bad)
         atomic_add(outside + 1, bad);
