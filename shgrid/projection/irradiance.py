@@ -8,8 +8,11 @@ from ..core import cl, sh
 from ..core.errors import ShgridError
 
 
-def check_normals(normals, what: str = "normal") -> np.ndarray:
-    """Refuse zero-length and non-finite normals, naming the first bad index; returns float array (..., 3)."""
+def check_normals(normals, what: str = "normal", first: int = 0, scope: str = "in all") -> np.ndarray:
+    """Refuse zero-length and non-finite normals, naming the first bad index; returns float array (..., 3).
+
+    ``first`` is the index of the first row given (a chunk of a longer input), ``scope`` what the
+    count of bad rows is over."""
     n = np.asarray(normals)
     if n.shape[-1:] != (3,):
         raise ShgridError(f"normals have shape {n.shape}, expected (..., 3)")
@@ -26,11 +29,11 @@ def check_normals(normals, what: str = "normal") -> np.ndarray:
     bad = suspect & (~np.isfinite(a).all(axis=-1) | (a.max(axis=-1) == 0.0))
     if bad.any():
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        where = idx[0] if len(idx) == 1 else idx
+        where = first + idx[0] if len(idx) == 1 else idx
         kind = "non-finite" if not np.isfinite(a[idx]).all() else "zero-length"
         raise ShgridError(
             f"{what} at index {where} is {kind} ({', '.join(repr(float(v)) for v in n[idx])}); "
-            f"{np.count_nonzero(bad)} bad in all: every normal needs a finite, non-zero direction"
+            f"{np.count_nonzero(bad)} bad {scope}: every normal needs a finite, non-zero direction"
         )
     # Valid but too large or small for float32 squares: hand the kernels unit vectors.
     fixed = n.astype(np.float64)

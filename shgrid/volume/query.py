@@ -118,16 +118,7 @@ def check_points(positions: np.ndarray, normals: np.ndarray, first_row: int = 0)
         row = int(np.argmax(bad))
         raise ShgridError(f"position at row {first_row + row} is not finite ({', '.join(map(repr, p[row].tolist()))}); "
                           f"{int(bad.sum())} bad rows in rows {first_row}..{last}")
-    a = np.abs(np.asarray(normals, np.float64))
-    with np.errstate(invalid="ignore"):
-        bad = ~np.isfinite(a).all(axis=1) | (a.max(axis=1, initial=0.0) == 0.0)
-    if bad.any():
-        row = int(np.argmax(bad))
-        kind = "non-finite" if not np.isfinite(a[row]).all() else "zero-length"
-        raise ShgridError(f"normal at index {first_row + row} is {kind} "
-                          f"({', '.join(repr(float(v)) for v in normals[row])}); {int(bad.sum())} bad in rows "
-                          f"{first_row}..{last}: every normal needs a finite, non-zero direction")
-    return check_normals(normals)
+    return check_normals(normals, first=first_row, scope=f"in rows {first_row}..{last}")
 
 
 def query_volume(volume, positions, normals, options: QueryOptions | None = None, *, reference: bool = False,
