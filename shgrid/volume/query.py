@@ -163,8 +163,7 @@ def query_volume(volume, positions, normals, options: QueryOptions | None = None
         raise ShgridError(f"normals have shape {n.shape} and dtype {n.dtype}, expected (..., 3) numbers")
     if n.shape != p.shape:
         raise ShgridError(f"normals have shape {n.shape}, positions {p.shape}: give one normal per position")
-    if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
-        raise ShgridError(f"chunk must be a whole number of points >= 1, got {chunk!r}")
+    check_chunk(chunk)
     count = len(p)
     dtype = np.float64 if reference else np.float32
     if out is None:
@@ -175,9 +174,7 @@ def query_volume(volume, positions, normals, options: QueryOptions | None = None
     opts = QueryOptions.from_keywords(options, **keywords)
     factor = opts.albedo_factor(count)
     opts = opts.resolve(volume)
-    if reference and opts.exact_direct:
-        raise ShgridError("reference=True does not mirror direct='exact' (Monte-Carlo light sampling)")
-    run = ReferenceQuery(volume, opts) if reference else KernelQuery(volume, opts, reorder, min(chunk, count))
+    run = chunk_query(volume, opts, reference, reorder, min(chunk, count))
     bar = progress_bar(total=count, desc="query", unit="point", min_items=0) if progress else None
     outside = 0
     try:
@@ -192,6 +189,22 @@ def query_volume(volume, positions, normals, options: QueryOptions | None = None
         if bar is not None:
             bar.close()
     return out, outside
+
+
+def check_chunk(chunk) -> None:
+    """Refuse a chunk size that is not a whole number of points >= 1."""
+    if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+        raise ShgridError(f"chunk must be a whole number of points >= 1, got {chunk!r}")
+
+
+def chunk_query(volume, options: QueryOptions, reference: bool, reorder: bool, chunk: int):
+    """What answers one chunk at a time for resolved options: :class:`ReferenceQuery` (the float64
+    mirror, which has no exact direct light) or :class:`KernelQuery` sized for ``chunk``."""
+    if not reference:
+        return KernelQuery(volume, options, reorder, chunk)
+    if options.exact_direct:
+        raise ShgridError("reference=True does not mirror direct='exact' (Monte-Carlo light sampling)")
+    return ReferenceQuery(volume, options)
 
 
 class ReferenceQuery:
@@ -241,10 +254,10 @@ class KernelQuery:
             self.edge, self.bucket_dims = bucket_layout(volume.grid, chunk)
             buckets = math.prod(self.bucket_dims)
             self.counts = np.empty((BUCKET_RANGES, buckets), np.int32)
-            self.keys = np.empty(max(chunk, 1), np.int32)
-            self.order = np.empty(max(chunk, 1), np.int32)
+            self.keys = np.empty(chunk, np.int32)
+            self.order = np.empty(chunk, np.int32)
             # positions, normals and then results in visiting order
-            self.sorted = np.empty((3, max(chunk, 1), 3), np.float32)
+            self.sorted = np.empty((3, chunk, 3), np.float32)
             self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, *self.sorted)]
             self.order_kernels = [cl.kernel("query.cl", name, query_defines())
                                   for name in ("query_buckets", "query_offsets", "query_scatter", "query_gather")]

@@ -11,7 +11,6 @@ interrupted query leaves no partial file and any previous output as it was.
 from __future__ import annotations
 
 import io
-
 import itertools
 import os
 from pathlib import Path
@@ -22,7 +21,7 @@ from ..core.errors import ShgridError
 from ..core.fileio import atomic_output, load_array
 from ..core.progress import progress as progress_bar
 from .options import QueryOptions
-from .query import QUERY_CHUNK, KernelQuery, ReferenceQuery
+from .query import QUERY_CHUNK, check_chunk, chunk_query
 
 CSV_HEADER = ["px", "py", "pz", "nx", "ny", "nz"]
 OUTPUT_COLUMNS = ["r", "g", "b"]
@@ -172,7 +171,7 @@ class NpyWriter:
     """A ``.npy`` (count, 3) float32 written chunk after chunk: header first, for the known count."""
 
     def __init__(self, f, count: int):
-        self.f, self.count, self.written = f, count, 0
+        self.f, self.written = f, 0
         f.write(self.header(count))
 
     @staticmethod
@@ -196,7 +195,7 @@ class CsvWriter:
     """A ``.csv`` with header ``r,g,b``, rows appended chunk after chunk (as ``save_arrays`` writes them)."""
 
     def __init__(self, f, count: int):
-        self.f, self.count, self.written = f, count, 0
+        self.f, self.written = f, 0
         f.write((",".join(OUTPUT_COLUMNS) + "\n").encode())
 
     @staticmethod
@@ -233,8 +232,7 @@ def query_file(volume, points_path, out_path, options: QueryOptions | None = Non
     -------
     (points, points outside the box)
     """
-    if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
-        raise ShgridError(f"chunk must be a whole number of points >= 1, got {chunk!r}")
+    check_chunk(chunk)
     suffix = Path(out_path).suffix.lower()
     if suffix not in (".npy", ".csv"):
         raise ShgridError(f"{out_path}: unknown output type {suffix or '(none)'!r}; use one of .npy, .csv")
@@ -245,10 +243,8 @@ def query_file(volume, points_path, out_path, options: QueryOptions | None = Non
     count = points.count
     factor = opts.albedo_factor(count)
     opts = opts.resolve(volume)
-    if reference and opts.exact_direct:
-        raise ShgridError("reference=True does not mirror direct='exact' (Monte-Carlo light sampling)")
     chunk = int(min(chunk, max(count, 1)))
-    run = ReferenceQuery(volume, opts) if reference else KernelQuery(volume, opts, reorder, chunk)
+    run = chunk_query(volume, opts, reference, reorder, chunk)
     values = np.empty((chunk, 3), np.float64 if reference else np.float32)
     outside = 0
     bar = progress_bar(total=count, desc="query", unit="point", min_items=0) if progress else None
