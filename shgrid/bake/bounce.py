@@ -20,6 +20,17 @@ from .context import KernelGrid, bake_context
 from ..scene.bake_settings import BakeSettings
 
 
+def capture_reflections(target: int) -> int:
+    """Reflections the capture gives of a bake of ``target`` reflections: 1 and 2 (the second through
+    the final-gather rays), or 1 alone for an odd count, since each bounce pass adds two."""
+    return 1 if target % 2 else 2
+
+
+def bounce_passes(target: int) -> int:
+    """Bounce passes a bake of ``target`` reflections runs at most (after :func:`capture_reflections`)."""
+    return max(0, -(-(target - capture_reflections(target)) // 2))
+
+
 @dataclass(frozen=True)
 class BounceLaunch:
     """The arguments of ``bounce`` in kernels/bounce.cl, by name, in the kernel's order.

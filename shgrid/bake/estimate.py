@@ -7,6 +7,7 @@ import os
 from ..core.errors import ShgridError
 from ..core.fileio import format_bytes, free_bytes
 from ..trace.materials import needs_per_hit
+from .bounce import bounce_passes
 from .capture import RAY_DTYPE, RAY_SHADE_DTYPE
 from .store import CAPTURE_ARRAYS
 from ..scene.bake_settings import BakeSettings
@@ -38,10 +39,7 @@ def estimate(scene, s: BakeSettings, brick_probes: int | None = None, half: bool
     per_probe = 8 * 27 * 8 + o2 * 2 * 4 + 128 + 8       # coefficient arrays, visibility, records
     ray_bytes = (RAY_SHADE_DTYPE if needs_per_hit(scene) else RAY_DTYPE).itemsize
     per_brick_ray = ray_bytes * 2 + 2 * 12 / s.texel_samples**2  # rays (+ device copy), maps
-    # The capture gives reflections 1 and 2 (an odd count starts from 1 alone); each bounce pass adds
-    # two (run.py).
-    target = s.max_bounces if s.bounces == "auto" else s.bounces
-    passes = max(0, -(-(target - (1 if target % 2 else 2)) // 2))
+    passes = bounce_passes(s.max_bounces if s.bounces == "auto" else s.bounces)
     # A capture holds total, indirect, second and the two half-sample projections of indirect and of
     # second (7 x 27 float64), the back-face fraction and the visibility map of every probe; a bounce
     # pass its light and its two halves (3 x 27 float64). A capture .npz also carries the counts and

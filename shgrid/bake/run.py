@@ -43,6 +43,7 @@ from .. import __version__
 from ..core.errors import OutOfSpaceError, ShgridWarning
 from ..volume.record import probe_records
 from ..volume.volume import ProbeVolume
+from .bounce import capture_reflections
 from .capture import RAY_DTYPE, delta_lights_at_probes
 from .context import bake_context
 from .cubemaps import wanted_probes, write_cubemaps
@@ -236,7 +237,7 @@ def _bake(scene, s: BakeSettings, run: RunOptions):
         target = s.max_bounces if s.bounces == "auto" else s.bounces
         if not direct:
             bounces, indirect, halves = 0, np.zeros_like(r1), np.zeros_like(halves1)
-        elif target == 1 or target % 2:
+        elif capture_reflections(target) == 1:
             bounces, indirect, halves = 1, r1, halves1
         else:
             bounces, indirect, halves = 2, r1 + r2, halves1 + halves2
