@@ -348,7 +348,7 @@ def main(argv=None) -> int:
         print(f"truth: {truth_path} ({s.get('scene_name')}, {len(truth['E'])} points, seed {s.get('seed')}, "
               f"min distance {s.get('min_distance', float('nan')):.3g} m)")
         rows = []
-        vol = e = scene = None
+        vol = e = scene = here = None  # here: the truth's scene, loaded once
         if volume_path:
             import shgrid
 
@@ -372,7 +372,7 @@ def main(argv=None) -> int:
             print(format_row(name, f))
         where = None
         if vol is not None and not args.no_breakdown:
-            where = breakdown(vol, truth, args, e, scene, e_floor)
+            where = breakdown(vol, truth, args, e, here, e_floor)
             print("\n".join(format_breakdown(os.path.basename(volume_path), where)))
         if args.json:
             with open(args.json, "w") as fh:
