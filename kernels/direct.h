@@ -21,8 +21,8 @@
 #include "cubemap.h"
 #include "rng.h"
 
-#if !defined(LIGHT_SAMPLES) || !defined(SKY_SIZE)
-#error "kernels/direct.h: LIGHT_SAMPLES/SKY_SIZE missing: build through shgrid.core.cl (shgrid.trace.lighting)"
+#if !defined(LIGHT_SAMPLES) || !defined(SKY_SIZE) || !defined(EMITTERS_WHOLE)
+#error "kernels/direct.h: LIGHT_SAMPLES/SKY_SIZE/EMITTERS_WHOLE missing: build through shgrid.core.cl (shgrid.trace.lighting)"
 #endif
 #if !defined(TRI_INFO_FLOATS) || !defined(TRI_NORMAL) || !defined(TRI_ALBEDO) || !defined(TRI_EMISSION) \
     || !defined(TRI_PDF) || !defined(LIGHT_FLOATS) || !defined(LIGHT_KIND) || !defined(LIGHT_POSITION) \
@@ -63,6 +63,43 @@ inline void onb(float3 n, float3 *t, float3 *b)
     const float c = n.x * n.y * a;
     *t = (float3)(1.0f + s * n.x * n.x * a, s * c, -s * n.x);
     *b = (float3)(c, s + n.y * n.y * a, -n.y);
+}
+
+/* Irradiance at x (unit normal n) from the whole triangle v0 v1 v2 (front normal nt) of radiance 1,
+ * unoccluded: Lambert's polygon formula (Lambert 1760; Arvo 1995, "Applications of irradiance
+ * tensors"), E = 1/2 |sum_i Theta_i (n . Gamma_i)| over the edges of the part of the triangle above
+ * x's tangent plane (clipped there: up to 4 vertices), Theta_i the angle an edge subtends at x and
+ * Gamma_i the unit normal of the plane through x and the edge. 0 when x is behind or in the
+ * triangle's plane (emitters shine from their front). */
+inline float triangle_irradiance(float3 x, float3 n, float3 nt, float3 v0, float3 v1, float3 v2)
+{
+    if (dot3(nt, x - v0) <= 0.0f)
+        return 0.0f;
+    const float3 v[3] = {v0 - x, v1 - x, v2 - x};
+    const float h[3] = {dot3(n, v[0]), dot3(n, v[1]), dot3(n, v[2])};
+    float3 p[4];
+    int m = 0;
+    for (int i = 0; i < 3; ++i) {
+        const int j = i == 2 ? 0 : i + 1;
+        if (h[i] > 0.0f)
+            p[m++] = v[i];
+        if ((h[i] > 0.0f) != (h[j] > 0.0f))   /* the edge crosses the plane: its point there */
+            p[m++] = v[i] + (h[i] / (h[i] - h[j])) * (v[j] - v[i]);
+    }
+    if (m < 3)
+        return 0.0f;
+    float3 a = p[0] * (1.0f / SQRTF(dot3(p[0], p[0])));
+    const float3 first = a;
+    float sum = 0.0f;
+    for (int i = 0; i < m; ++i) {
+        const float3 b = i + 1 < m ? p[i + 1] * (1.0f / SQRTF(dot3(p[i + 1], p[i + 1]))) : first;
+        const float3 c = cross(a, b);
+        const float len = SQRTF(dot3(c, c));
+        if (len > 0.0f)
+            sum += atan2(len, dot3(a, b)) * (dot3(c, n) / len);
+        a = b;
+    }
+    return 0.5f * ABS_F(sum);
 }
 
 /* Irradiance at x (on a front face with unit normal n) from lights, emitters and the sky.
@@ -119,8 +156,27 @@ inline float3 direct_light(__global const float *restrict nodes, __global const 
      * each with a shadow ray; and LIGHT_SAMPLES cosine-weighted directions, each with a closest-hit
      * ray that sees the sky when it escapes and an emitter's front face when it hits one. Area
      * sampling wins for small bright emitters, cosine sampling for large ones (and near their
-     * edges, where 1/d^2 makes area samples spiky). pdf_a: tri_info[TRI_PDF], probability per m^2. */
+     * edges, where 1/d^2 makes area samples spiky). pdf_a: tri_info[TRI_PDF], probability per m^2.
+     * The samples of one point form low-discrepancy sets (rng.h): the emitter chosen by jittered
+     * strata of its cumulative power, the point on its triangle by the rotated Halton pair (bases 2
+     * and 3) of s; with one sample per hit (the bake's default) they are independent uniforms. */
     float3 acc = (float3)(0.0f);
+#if EMITTERS_WHOLE
+    /* Emitters whole (few, uniform, front-only, no holes: shgrid.trace.lighting.whole_emitters;
+     * exact-direct queries): each one's unoccluded irradiance in closed form, then the light the
+     * geometry hides by the same area samples, E = sum_t Le_t E_t(x) - <(1 - V) Le cx cy / (pdf_a d^2)>.
+     * Unbiased, and exact wherever the emitters are wholly in view; the cosine samples then look
+     * only for the sky. */
+    for (int k = 0; k < n_emissive; ++k) {
+        const int t = emissive[k];
+        e += info3(tri_info, t, TRI_EMISSION) * triangle_irradiance(x, n, info3(tri_info, t, TRI_NORMAL),
+                                                                    tri_vertex(tris, t, 0), tri_vertex(tris, t, 1),
+                                                                    tri_vertex(tris, t, 2));
+    }
+    const int mis_emitters = 0;
+#else
+    const int mis_emitters = n_emissive;
+#endif
     if (n_emissive > 0) {
         for (int s = 0; s < LIGHT_SAMPLES; ++s) {
             const float u0 = (s + rng_uniform(seed, probe, ray, s, dim0 + DIM_EMISSIVE)) / LIGHT_SAMPLES;
@@ -130,8 +186,8 @@ inline float3 direct_light(__global const float *restrict nodes, __global const 
                 if (emissive_cdf[mid] > u0) hi = mid; else lo = mid + 1;
             }
             const int t = emissive[lo];
-            const float r1 = SQRTF(rng_uniform(seed, probe, ray, s, dim0 + DIM_EMISSIVE + 1));
-            const float r2 = rng_uniform(seed, probe, ray, s, dim0 + DIM_EMISSIVE + 2);
+            const float r1 = SQRTF(rng_rotated(seed, probe, ray, dim0 + DIM_EMISSIVE + 1, rng_radinv2_24(s)));
+            const float r2 = rng_rotated(seed, probe, ray, dim0 + DIM_EMISSIVE + 2, rng_radinv3_24(s));
             const float3 y = (1.0f - r1) * tri_vertex(tris, t, 0) + r1 * (1.0f - r2) * tri_vertex(tris, t, 1)
                            + r1 * r2 * tri_vertex(tris, t, 2);
             const float3 w = y - x;
@@ -149,6 +205,12 @@ inline float3 direct_light(__global const float *restrict nodes, __global const 
 #endif
             if (cx <= 0.0f || cy <= 0.0f)
                 continue;
+#if EMITTERS_WHOLE
+            const float3 wh = y - o;
+            if (bvh_occluded(nodes, blocks, o.x, o.y, o.z, wh.x, wh.y, wh.z, 0.0f, 1.0f - eps * inv_d BVH_ALPHA_ARGS))
+                acc -= info3(tri_info, t, TRI_EMISSION) * (cx * cy / (tri_info[TRI_INFO_FLOATS * t + TRI_PDF] * d2));
+            continue;
+#endif
 #if MATERIALS
             const float b1 = r1 * (1.0f - r2), b2 = r1 * r2;   /* y's weights of v1 and v2 */
             float3 le = material_emission(mat_tri, mat_table, mat_texels, t, b1, b2);
@@ -171,17 +233,18 @@ inline float3 direct_light(__global const float *restrict nodes, __global const 
             }
         }
     }
-    if (n_emissive > 0 || !sky_black || gather >= 0) {
+    if (mis_emitters > 0 || !sky_black || gather >= 0) {
         float3 tu, tv;
         onb(n, &tu, &tv);
         for (int s = 0; s < LIGHT_SAMPLES; ++s) {
-            /* Cosine-weighted (Malley), stratified in the radial coordinate. */
+            /* Cosine-weighted (Malley): jittered strata in the radial coordinate, the azimuth the
+             * rotated base-2 radical inverse of s, so the set is stratified in both. */
             const float u1 = (s + rng_uniform(seed, probe, ray, s, dim0 + DIM_SKY)) / LIGHT_SAMPLES;
-            const float u2 = rng_uniform(seed, probe, ray, s, dim0 + DIM_SKY + 1);
+            const float u2 = rng_rotated(seed, probe, ray, dim0 + DIM_SKY + 1, rng_radinv2_24(s));
             const float r = SQRTF(u1), phi = 2.0f * PI_F * u2;
             const float cx = SQRTF(fmax(0.0f, 1.0f - u1));
             const float3 w = r * cos(phi) * tu + r * sin(phi) * tv + cx * n;
-            if (n_emissive == 0 && s != gather) {
+            if (mis_emitters == 0 && s != gather) {
                 if (!sky_black && !bvh_occluded(nodes, blocks, o.x, o.y, o.z, w.x, w.y, w.z, 0.0f, INFINITY BVH_ALPHA_ARGS))
                     acc += PI_F * sky_radiance(sky, w);
                 continue;
@@ -196,14 +259,14 @@ inline float3 direct_light(__global const float *restrict nodes, __global const 
                 if (!sky_black)
                     acc += PI_F * sky_radiance(sky, w);
 #if MATERIALS
-            } else if ((h.front || (material_flags(mat_tri, mat_table, h.tri) & FLAG_DOUBLE_SIDED))
+            } else if (mis_emitters > 0 && (h.front || (material_flags(mat_tri, mat_table, h.tri) & FLAG_DOUBLE_SIDED))
                        && tri_info[TRI_INFO_FLOATS * h.tri + TRI_PDF] > 0.0f) {
                 const float cy = ABS_F(dot3(info3(tri_info, h.tri, TRI_NORMAL), w));
                 const float p_light = tri_info[TRI_INFO_FLOATS * h.tri + TRI_PDF] * h.t * h.t / cy;   /* |w| = 1 */
                 const float p_cos = cx * (1.0f / PI_F);
                 acc += material_emission(mat_tri, mat_table, mat_texels, h.tri, h.u, h.v) * (cx / (p_light + p_cos));
 #else
-            } else if (h.front && tri_info[TRI_INFO_FLOATS * h.tri + TRI_PDF] > 0.0f) {
+            } else if (mis_emitters > 0 && h.front && tri_info[TRI_INFO_FLOATS * h.tri + TRI_PDF] > 0.0f) {
                 const float cy = -dot3(info3(tri_info, h.tri, TRI_NORMAL), w);
                 const float p_light = tri_info[TRI_INFO_FLOATS * h.tri + TRI_PDF] * h.t * h.t / cy;   /* |w| = 1 */
                 const float p_cos = cx * (1.0f / PI_F);

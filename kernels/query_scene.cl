@@ -2,8 +2,8 @@
  * 8 probes, where they stand: moved by the relocation layer when relocated, is tested against the
  * geometry and blocked probes are left out: exact visibility)
  * and exact direct light (lights, emitters and sky at the point itself with shadow rays,
- * kernels/direct.h, plus the volume's indirect layer, which holds only light reflected by
- * surfaces). Arguments as kernels/query.cl, then the scene (kernels/direct.h) and:
+ * kernels/direct.h, its emitters taken whole where the scene allows: EMITTERS_WHOLE, plus the
+ * volume's indirect layer, which holds only light reflected by surfaces). Arguments as kernels/query.cl, then the scene (kernels/direct.h) and:
  * direct_exact: 1 = add direct light at the point (the records must then be the indirect layer);
  * seed: of the light samples, counter-based on (seed, point, sample); then the material buffers
  * (MAT_PARAMS, kernels/material.h): leak rays and shadow rays skip alpha holes. Points are
@@ -73,9 +73,13 @@ __kernel void query_scene(__global const volume_record_t *restrict records,
     if (leak_mode == LEAK_TRACE && wsum <= 0.0f)   /* every probe hidden: fall back to validity */
         volume_blend_cell(records, nearest, g, &cell, 0, 1, &ar, &ag, &ab, &a8);
     float3 e = volume_irradiance(ar, ag, ab, a8, ux, uy, uz, sigma1, sigma2);
-    if (direct_exact)
-        e += direct_irradiance(nodes, blocks, block_tri, tris, tri_info, emissive, emissive_cdf, n_emissive,
-                               lights, n_lights, sky, sky_black MAT_ARGS, (float3)(sx, sy, sz), (float3)(ux, uy, uz),
-                               eps, seed, (uint)i, 0u);
+    if (direct_exact) {
+        /* Whole emitters (direct.h) take the hidden light off a closed form, so in deep shadow the
+         * estimate can dip below 0 by its noise: a point's direct light is kept >= 0. */
+        const float3 d = direct_irradiance(nodes, blocks, block_tri, tris, tri_info, emissive, emissive_cdf, n_emissive,
+                                           lights, n_lights, sky, sky_black MAT_ARGS, (float3)(sx, sy, sz),
+                                           (float3)(ux, uy, uz), eps, seed, (uint)i, 0u);
+        e += (float3)(MAX_F(d.x, 0.0f), MAX_F(d.y, 0.0f), MAX_F(d.z, 0.0f));
+    }
     query_store(out, slot, e, clamp_negative);
 }

@@ -278,11 +278,8 @@ def test_bake_adds_the_delta_lights(tmp_path, bounces):
     assert np.abs(deltas[1:]).max() > 0.1 * scale and np.abs(hidden).max() == 0 and np.abs(deltas[0]).max() > 0
 
 
-def test_mirror_direct_light_under_a_square_lamp(tmp_path):
-    # The mirror's emitter/cosine MIS against the closed form: a point on a floor under a parallel
-    # rectangular emitter of radiance Le gets E = Le Σ over the four corner rectangles of
-    # X/√(1+X²) atan(Y/√(1+X²)) + Y/√(1+Y²) atan(X/√(1+Y²)), X, Y = sides / height, halved.
-    scene = load(tmp_path, """
+# A rectangular lamp of radiance 2 facing down, 0.9 above the origin; nothing else.
+SQUARE_LAMP = """
 [[material]]
 name = "lamp"
 albedo = [0, 0, 0]
@@ -297,7 +294,24 @@ material = "lamp"
 min = [0, 0, 0]
 max = [0, 0, 0]
 dims = [1, 1, 1]
-""")
+"""
+# ... and a grey slab 0.45 below it that shades the origin's view of part of it (a penumbra).
+SQUARE_LAMP_AND_SLAB = SQUARE_LAMP + """
+[[material]]
+name = "slab"
+albedo = [0.5, 0.5, 0.5]
+[[object]]
+shape = "quad"
+corner = [0.1, 0.45, 0.5]
+edge1 = [0.8, 0, 0]
+edge2 = [0, 0, -1.0]
+material = "slab"
+"""
+
+
+def square_lamp_exact() -> float:
+    """E at the origin facing up under SQUARE_LAMP: Le Σ over the four corner rectangles of
+    X/√(1+X²) atan(Y/√(1+X²)) + Y/√(1+Y²) atan(X/√(1+Y²)), X, Y = sides / height, halved."""
     h = 0.9
 
     def corner(a, b):
@@ -305,14 +319,82 @@ dims = [1, 1, 1]
         sx, sy = math.hypot(1, x), math.hypot(1, y)
         return 0.5 * (x / sx * math.atan(y / sx) + y / sy * math.atan(x / sy))
 
-    exact = 2.0 * sum(corner(a, b) for a in (0.4, 0.7) for b in (0.6, 0.5))
-    a = ref.scene_arrays(scene)
-    n = 1024  # estimates of 64 samples per strategy, from independent counters
-    e = ref.direct_irradiance(a, np.zeros((n, 3)), np.tile([0.0, 1.0, 0.0], (n, 1)), 1, np.zeros(n, int),
-                              np.arange(n), 64)
-    # One estimate spreads by 2.5 %, so their mean by 0.08 %: 0.4 % (5σ) still catches a missing
-    # MIS weight (2x) or a pdf left per m² instead of per steradian.
-    np.testing.assert_allclose(e.mean(axis=0), exact, rtol=4e-3)
+    return 2.0 * sum(corner(a, b) for a in (0.4, 0.7) for b in (0.6, 0.5))
+
+
+def lamp_estimates(scene, normals, light_samples, whole=False, seed=1):
+    """Direct-light estimates at the origin (one per normal, each on its own counters)."""
+    n = len(normals)
+    return ref.direct_irradiance(ref.scene_arrays(scene), np.zeros((n, 3)), normals, seed, np.zeros(n, int),
+                                 np.arange(n), light_samples, whole=whole)
+
+
+def test_mirror_direct_light_under_a_square_lamp(tmp_path):
+    # The mirror's emitter/cosine MIS against the closed form.
+    scene = load(tmp_path, SQUARE_LAMP)
+    e = lamp_estimates(scene, np.tile([0.0, 1.0, 0.0], (1024, 1)), 64)
+    # One estimate spreads by 0.6 % (stratified samples), so their mean by 0.02 %: 0.4 % still
+    # catches a missing MIS weight (2x) or a pdf left per m² instead of per steradian.
+    np.testing.assert_allclose(e.mean(axis=0), square_lamp_exact(), rtol=4e-3)
+
+
+def test_radical_inverses_and_rotation():
+    # rng_radinv2_24 / rng_radinv3_24's mirror against the digits written out, and a rotated point
+    # s = 0 is the plain counter-based uniform (what keeps one-sample bakes' numbers).
+    s = np.arange(3000)
+    for base in (2, 3):
+        expect = []
+        for v in s:
+            num, den, k = 0, 1, int(v)
+            while k:
+                num, den, k = num * base + k % base, den * base, k // base
+            expect.append((num << 24) // den)
+        np.testing.assert_array_equal(ref.radical_inverse24(s, base), expect)
+    assert len(set(ref.radical_inverse24(np.arange(64), 3).tolist())) == 64
+    u = ref.rng_uniform(7, np.arange(50), 3, 0, ref.DIM_SKY + 1)
+    np.testing.assert_array_equal(ref.rng_rotated(7, np.arange(50), 3, ref.DIM_SKY + 1, 0), u)
+    shifted = ref.rng_rotated(7, np.arange(50), 3, ref.DIM_SKY + 1, ref.radical_inverse24(1, 2))
+    np.testing.assert_array_equal(shifted, (u + 0.5) % 1.0)
+
+
+def test_light_samples_are_stratified(tmp_path):
+    # 64 samples of one point spread far less than 64 independent ones would: one sample per
+    # estimate is plain independent sampling (its spread / 8 is what 64 independent samples give).
+    scene = load(tmp_path, SQUARE_LAMP)
+    tilted = np.tile([0.3, 1.0, -0.2], (4096, 1)) / np.linalg.norm([0.3, 1.0, -0.2])
+    one = lamp_estimates(scene, tilted, 1)[:, 0]
+    many = lamp_estimates(scene, tilted[:256], 64)[:, 0]
+    np.testing.assert_allclose(many.mean(), one.mean(), rtol=4 * one.std() / one.mean() / 64)
+    assert many.std() < 0.35 * one.std() / 8, (many.std(), one.std() / 8)   # measured 0.22
+
+
+def test_whole_emitters_in_full_view_are_exact(tmp_path):
+    # Nothing hides the lamp: the closed form alone, whatever the seed, facing up and tilted so
+    # that the lamp straddles the horizon (clipped there); the tilted value against MIS's mean.
+    scene = load(tmp_path, SQUARE_LAMP)
+    assert ref.scene_arrays(scene).whole
+    up = np.tile([0.0, 1.0, 0.0], (8, 1))
+    # The scene holds its vertices in float32 (0.9 is off by 3e-8 of itself there).
+    np.testing.assert_allclose(lamp_estimates(scene, up, 4, whole=True), square_lamp_exact(), rtol=1e-6)
+    tilt = np.array([[np.sin(1.2), np.cos(1.2), 0.0]])            # 69° toward +x: the lamp's -x part is below
+    exact = lamp_estimates(scene, tilt, 4, whole=True)[0, 0]
+    mis = lamp_estimates(scene, np.repeat(tilt, 2048, axis=0), 64)[:, 0]
+    np.testing.assert_allclose(exact, mis.mean(), rtol=5 * mis.std() / math.sqrt(len(mis)) / mis.mean())
+    assert 0 < exact < 0.9 * lamp_estimates(scene, np.array([[0.0, 1.0, 0.0]]), 4, whole=True)[0, 0]
+    behind = lamp_estimates(scene, np.array([[0.0, -1.0, 0.0]]), 4, whole=True)
+    np.testing.assert_array_equal(behind, 0.0)
+
+
+def test_whole_emitters_are_unbiased_in_a_penumbra(tmp_path):
+    # The slab hides part of the lamp: closed form less the hidden light's area samples, against
+    # MIS, both averaged over independent counters. (Here, where 40 % of the lamp is hidden, the
+    # two spread alike; the closed form's gain is where the emitters are in full view.)
+    scene = load(tmp_path, SQUARE_LAMP_AND_SLAB)
+    up = np.tile([0.0, 1.0, 0.0], (1024, 1))
+    whole, mis = lamp_estimates(scene, up, 16, whole=True)[:, 0], lamp_estimates(scene, up, 16)[:, 0]
+    se = math.hypot(whole.std(), mis.std()) / math.sqrt(len(up))
+    assert abs(whole.mean() - mis.mean()) < 4 * se, (whole.mean(), mis.mean(), se)
+    assert 0.2 * square_lamp_exact() < whole.mean() < 0.9 * square_lamp_exact()
 
 
 # A corner under a lamp and a sky: a floor, a wall, a lamp facing down (its back is a back face),

@@ -50,3 +50,31 @@ def test_records_hold_the_scene_where_the_layout_says():
     np.testing.assert_array_equal(lights[0, s:s + 3], [4, 5, 6])
     np.testing.assert_allclose(lights[0, [L["COS_INNER"], L["COS_OUTER"]]], np.cos(np.radians([10, 30])), rtol=1e-6)
     assert lit.defines(4)["TRI_PDF"] == lighting.TRI_INFO["PDF"]
+
+
+def lamps(tmp_path, count, material_extra=""):
+    """A scene of ``count`` emissive quads (2 triangles each) over a floor."""
+    from conftest import write_scene
+
+    body = f'[[material]]\nname = "lamp"\nalbedo = [0, 0, 0]\nemission = [1, 1, 1]\n{material_extra}\n'
+    body += '[[material]]\nname = "grey"\nalbedo = [0.5, 0.5, 0.5]\n'
+    body += '[[object]]\nshape = "quad"\ncorner = [-5, 0, 5]\nedge1 = [10, 0, 0]\nedge2 = [0, 0, -10]\nmaterial = "grey"\n'
+    for k in range(count):
+        body += (f'[[object]]\nshape = "quad"\ncorner = [{k * 0.3}, 2, 0.1]\nedge1 = [0, 0, -0.1]\n'
+                 f'edge2 = [0.1, 0, 0]\nmaterial = "lamp"\n')
+    return load_scene(write_scene(tmp_path, body, name=f"lamps{count}.toml"))
+
+
+def test_emitters_taken_whole_only_where_the_closed_form_holds(tmp_path):
+    # Few uniform front-only emitters: whole (EMITTERS_WHOLE=1 for queries, never for the bake);
+    # too many triangles or both sides shining: MIS. (Holes and emission textures: the rule's
+    # uniform_emitter, whose alpha test is the per-hit path's own.)
+    few = lamps(tmp_path, lighting.WHOLE_EMITTERS_MAX // 2)
+    assert lighting.whole_emitters(few, np.flatnonzero(few.tri_material == 0))
+    lit = lighting.SceneLighting(few)
+    assert lit.whole and lit.defines(4, whole=True)["EMITTERS_WHOLE"] == 1 and lit.defines(4)["EMITTERS_WHOLE"] == 0
+    many = lamps(tmp_path, lighting.WHOLE_EMITTERS_MAX // 2 + 1)
+    assert not lighting.SceneLighting(many).whole
+    assert not lighting.SceneLighting(lamps(tmp_path, 1, "double_sided = true")).whole
+    assert lighting.SceneLighting(lamps(tmp_path, 1, 'alpha_mode = "BLEND"')).whole   # alpha 1: no holes
+    assert lighting.SceneLighting(load_scene(SCENES / "cornell_box.toml")).whole

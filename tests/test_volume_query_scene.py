@@ -104,6 +104,69 @@ def test_furnace_exact_direct(rng):
     np.testing.assert_allclose(e.mean(axis=0), 2 * np.pi, rtol=RTOL_FURNACE)
 
 
+# A lamp facing down over a floor, a slab casting a penumbra, and (``double_sided``) a lamp the
+# emitters' closed form cannot take (it shines from both sides): kernels/direct.h by MIS there.
+LAMP_OVER_SLAB = """
+[[material]]
+name = "lamp"
+albedo = [0, 0, 0]
+emission = [3, 2, 1]
+{extra}
+[[material]]
+name = "grey"
+albedo = [0.5, 0.5, 0.5]
+[[object]]
+shape = "quad"
+corner = [-0.4, 0.9, 0.6]
+edge1 = [0, 0, -1.1]
+edge2 = [1.1, 0, 0]
+material = "lamp"
+[[object]]
+shape = "quad"
+corner = [0.1, 0.45, 0.5]
+edge1 = [0.8, 0, 0]
+edge2 = [0, 0, -1.0]
+material = "grey"
+[[object]]
+shape = "quad"
+corner = [-2, 0, 2]
+edge1 = [4, 0, 0]
+edge2 = [0, 0, -4]
+material = "grey"
+[grid]
+min = [-1, 0.1, -1]
+max = [1, 0.8, 1]
+dims = [2, 2, 2]
+"""
+
+
+@pytest.mark.parametrize("extra, whole", [("", True), ("double_sided = true", False)])
+def test_exact_direct_matches_the_mirror(tmp_path, rng, extra, whole):
+    # The query's direct light, point by point, against shgrid.reference.capture.direct_irradiance
+    # on the same counters (seed, point, ray 0): the emitters whole (closed form less the hidden
+    # part) or by MIS, penumbra included; kept >= 0 as the kernel keeps it.
+    from shgrid.reference import capture as ref
+
+    scene = load_scene(write_scene(tmp_path, LAMP_OVER_SLAB.format(extra=extra)))
+    a = ref.scene_arrays(scene)
+    assert a.whole == whole
+    g = scene.grid
+    zero = np.zeros(g.shape + (9, 3), np.float32)
+    vol = ProbeVolume(zero, g.bounds_min, g.bounds_max, indirect=zero)
+    m = 400
+    p = np.stack([rng.uniform(-0.9, 0.9, m), rng.uniform(0.02, 0.4, m), rng.uniform(-0.9, 0.9, m)], axis=1)
+    n = random_unit(rng, m)
+    n[:, 1] = np.abs(n[:, 1])
+    e = vol.irradiance(p, n, scene=scene, direct="exact", direct_samples=16, seed=5, leak="none")
+    nn = n / np.linalg.norm(n, axis=1, keepdims=True)
+    expect = np.maximum(ref.direct_irradiance(a, p.astype(np.float32), nn, 5, np.arange(m), np.zeros(m, int), 16,
+                                              whole=True), 0.0)
+    # float32 vs float64; a shadow ray grazing the slab's edge may flip (a handful of points).
+    close = np.isclose(e, expect, rtol=1e-4, atol=1e-5).all(axis=1)
+    assert close.mean() > 0.99, f"{np.count_nonzero(~close)} points differ"
+    assert (expect[:, 0] > 0).mean() > 0.5 and (expect[:, 0] == 0).any()
+
+
 def test_errors(two_rooms, tmp_path, capsys):
     scene, vol = two_rooms
     p, n = np.zeros((1, 3)), np.ones((1, 3))

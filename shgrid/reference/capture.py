@@ -37,7 +37,7 @@ import numpy as np
 
 from ..core import cubemap, sh
 from ..core.color import LUMINANCE
-from ..trace.lighting import SKY_CUBE_SIZE
+from ..trace.lighting import SKY_CUBE_SIZE, whole_emitters
 from ..trace.materials import needs_per_hit
 from ..trace.tracer import scene_epsilon
 from ..core.octahedral import octahedral_texel
@@ -69,8 +69,8 @@ def rng_mix(x) -> np.ndarray:
     return x ^ (x >> np.uint64(16))
 
 
-def rng_uniform(seed, probe, ray, sample, dim) -> np.ndarray:
-    """``rng_uniform``: a number in [0, 1) from five counters (broadcast), float64, bit-exact."""
+def rng_bits24(seed, probe, ray, sample, dim) -> np.ndarray:
+    """``rng_bits24``: 24 random bits from five counters (broadcast), uint64 arrays."""
     def word(v):
         return np.asarray(v, np.uint64) & _U32
 
@@ -78,7 +78,33 @@ def rng_uniform(seed, probe, ray, sample, dim) -> np.ndarray:
     h = rng_mix(h ^ word(probe))
     h = rng_mix(h ^ ((word(ray) * np.uint64(0x85EBCA6B)) & _U32))
     h = rng_mix(h ^ ((word(sample) * np.uint64(0xC2B2AE35)) & _U32) ^ ((word(dim) << np.uint64(24)) & _U32))
-    return (h >> np.uint64(8)).astype(np.float64) / 16777216.0
+    return h >> np.uint64(8)
+
+
+def rng_uniform(seed, probe, ray, sample, dim) -> np.ndarray:
+    """``rng_uniform``: a number in [0, 1) from five counters (broadcast), float64, bit-exact."""
+    return rng_bits24(seed, probe, ray, sample, dim).astype(np.float64) / 16777216.0
+
+
+def radical_inverse24(s, base: int) -> np.ndarray:
+    """``rng_radinv2_24`` / ``rng_radinv3_24``: floor(2^24 φ_base(s)), the radical inverse of s as 24
+    bits (uint64 arrays), computed on integers as the kernels do."""
+    s = np.asarray(s, np.uint64).copy()
+    digits, scale = np.zeros_like(s), np.ones_like(s)
+    b = np.uint64(base)
+    while (s > 0).any():
+        live = s > 0
+        digits[live] = b * digits[live] + s[live] % b
+        scale[live] *= b
+        s[live] //= b
+    return (digits << np.uint64(24)) // scale
+
+
+def rng_rotated(seed, probe, ray, dim, point24) -> np.ndarray:
+    """``rng_rotated``: point ``point24`` of a low-discrepancy set (24 bits) shifted modulo 1 by one
+    random offset per (seed, probe, ray, dim), float64, bit-exact."""
+    bits = rng_bits24(seed, probe, ray, 0, dim) + np.asarray(point24, np.uint64)
+    return (bits & np.uint64(0xFFFFFF)).astype(np.float64) / 16777216.0
 
 
 # --- kernels/probe_rays.h -------------------------------------------------------------------
@@ -145,7 +171,8 @@ class SceneArrays:
     power); lights : list of shgrid.scene.Light; sky : (6, s, s, 3) radiance cube;
     sky_black : bool; epsilon : the tracer's origin offset (``Tracer.epsilon``); surfaces :
     the materials evaluated per hit (:class:`shgrid.reference.trace.Surfaces`), None where the
-    kernels read one albedo and emission per triangle (``albedo``, ``emission``).
+    kernels read one albedo and emission per triangle (``albedo``, ``emission``); whole : whether
+    the emitters can be taken whole (:func:`shgrid.trace.lighting.whole_emitters`).
     """
 
     triangles: np.ndarray
@@ -161,6 +188,7 @@ class SceneArrays:
     sky_black: bool
     epsilon: float
     surfaces: Surfaces | None = None
+    whole: bool = False
 
 
 def scene_arrays(scene) -> SceneArrays:
@@ -193,7 +221,8 @@ def scene_arrays(scene) -> SceneArrays:
         cube = cubemap.latlong_to_cube(sky.image, size).astype(np.float64) * sky.intensity
     eps = scene_epsilon(tri.reshape(-1, 3).min(axis=0), tri.reshape(-1, 3).max(axis=0)) if t else 0.0
     return SceneArrays(tri, normal, albedo, emission, area, pdf_a, emissive, cdf, list(scene.lights),
-                       np.ascontiguousarray(cube), bool(scene.sky.is_black), eps, surfaces)
+                       np.ascontiguousarray(cube), bool(scene.sky.is_black), eps, surfaces,
+                       whole_emitters(scene, emissive))
 
 
 def emitted_power_factor(scene) -> np.ndarray:
@@ -228,12 +257,49 @@ def _dot(a, b):
     return np.einsum("...k,...k->...", a, b)
 
 
+def triangle_irradiance(x, n, nt, v) -> np.ndarray:
+    """``triangle_irradiance``: the irradiance at points x (N, 3) with unit normals n (N, 3) from
+    the whole triangle v (3, 3) of front normal nt (3,) and radiance 1, unoccluded: Lambert's polygon
+    formula on the part above each point's tangent plane, (N,) float64 (0 behind the triangle)."""
+    x, n = np.asarray(x, np.float64), np.asarray(n, np.float64)
+    r = np.asarray(v, np.float64)[None] - x[:, None]                 # (N, 3, 3) vertices from x
+    h = np.einsum("nvk,nk->nv", r, n)
+    above = h > 0
+    slots, keep = [], []                                             # the clipped polygon, in order
+    for i in range(3):
+        j = (i + 1) % 3
+        slots.append(r[:, i])
+        keep.append(above[:, i])
+        crosses = above[:, i] != above[:, j]                         # the edge's point on the plane
+        f = h[:, i] / np.where(crosses, h[:, i] - h[:, j], 1.0)
+        slots.append(r[:, i] + np.where(crosses, f, 0.0)[:, None] * (r[:, j] - r[:, i]))
+        keep.append(crosses)
+    p, keep = np.stack(slots, 1), np.stack(keep, 1)                  # (N, 6, 3), (N, 6)
+    order = np.argsort(~keep, axis=1, kind="stable")                 # kept slots first, in order
+    p = np.take_along_axis(p, order[..., None], axis=1)
+    m = keep.sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = p / np.linalg.norm(p, axis=2, keepdims=True)
+    k = np.arange(6)[None]
+    nxt = np.take_along_axis(u, (np.where(k + 1 < m[:, None], k + 1, 0))[..., None], axis=1)
+    c = np.cross(u, nxt)
+    length = np.linalg.norm(c, axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        term = np.arctan2(length, _dot(u, nxt)) * np.einsum("nsk,nk->ns", c, n) / length
+    term = np.where((k < m[:, None]) & (length > 0), term, 0.0)
+    front = (x - np.asarray(v, np.float64)[0]) @ np.asarray(nt, np.float64) > 0
+    return np.where(front & (m >= 3), 0.5 * np.abs(term.sum(axis=1)), 0.0)
+
+
 def direct_irradiance(arrays: SceneArrays, x, n, seed: int, probe, ray, light_samples: int,
-                      dim0: int = 0) -> np.ndarray:
+                      dim0: int = 0, whole: bool = False) -> np.ndarray:
     """``direct_light`` at front-face points x with unit normals n (N, 3): (N, 3) float64.
 
     probe, ray : (N,) the counters of each point's primary ray (global probe index, ray index).
     dim0 : shift of the emitter and cosine samples' random dimensions (``DIM_SECOND`` at a gather hit).
+    whole : take the emitters whole where ``arrays.whole`` (``EMITTERS_WHOLE``, exact-direct queries):
+    each one's unoccluded irradiance in closed form (:func:`triangle_irradiance`) less what the area
+    samples find hidden; the cosine samples then look for the sky alone.
     With ``arrays.surfaces`` (``MATERIALS=1``): n faces the primary ray (the back of a double-sided
     surface is a front), rays skip alpha holes, emitters are evaluated where they are sampled or hit
     and shine from both sides when double-sided, and a sampled point's emission is weighed by its
@@ -270,11 +336,15 @@ def direct_irradiance(arrays: SceneArrays, x, n, seed: int, probe, ray, light_sa
     pr, ry = np.asarray(probe)[:, None], np.asarray(ray)[:, None]
     acc = np.zeros((npts, ls, 3))
     n_emissive = len(a.emissive)
+    whole = bool(whole and a.whole)
+    if whole:                                        # each emitter's unoccluded irradiance, closed form
+        for t in a.emissive:
+            e += triangle_irradiance(x, n, a.normal[t], a.triangles[t])[:, None] * a.emission[t]
     if n_emissive:                                   # points on the emitters, chosen by power then area
         u0 = (s + rng_uniform(seed, pr, ry, s, dim0 + DIM_EMISSIVE)) / ls
         t = a.emissive[np.minimum(np.searchsorted(a.cdf, u0, side="right"), n_emissive - 1)]
-        r1 = np.sqrt(rng_uniform(seed, pr, ry, s, dim0 + DIM_EMISSIVE + 1))[..., None]
-        r2 = rng_uniform(seed, pr, ry, s, dim0 + DIM_EMISSIVE + 2)[..., None]
+        r1 = np.sqrt(rng_rotated(seed, pr, ry, dim0 + DIM_EMISSIVE + 1, radical_inverse24(s, 2)))[..., None]
+        r2 = rng_rotated(seed, pr, ry, dim0 + DIM_EMISSIVE + 2, radical_inverse24(s, 3))[..., None]
         v = a.triangles[t]
         y = (1 - r1) * v[..., 0, :] + r1 * (1 - r2) * v[..., 1, :] + r1 * r2 * v[..., 2, :]
         w = y - x[:, None]
@@ -286,32 +356,41 @@ def direct_irradiance(arrays: SceneArrays, x, n, seed: int, probe, ray, light_sa
         if surf is not None:
             cy = np.where(surf.double_sided(t), np.abs(cy), cy)    # ... or from both sides
         ok = (d2 > 0) & (cx > 0) & (cy > 0)
-        if surf is None:
-            le = a.emission[t]
-        else:                                        # the emission at y, weighed by its coverage
-            b1, b2 = (r1 * (1 - r2))[..., 0], (r1 * r2)[..., 0]       # y's weights of v1 and v2
-            le = np.zeros(t.shape + (3,))
-            _, _, le[ok] = surf.evaluate(t[ok], b1[ok], b2[ok])
-            cover = np.zeros(t.shape)
-            cover[ok] = coverage(surf, t[ok], b1[ok], b2[ok])
-            ok &= cover > 0                          # a hole emits nothing
-            le *= cover[..., None]
-        ok[ok] = ~occluded(a.triangles, np.broadcast_to(o[:, None], y.shape)[ok], (y - o[:, None])[ok],
-                           1.0 - eps * inv_d[ok], surfaces=surf)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            weight = cx / (a.pdf_a[t] * d2 / cy + cx / math.pi)
-        acc += np.where(ok, weight, 0.0)[..., None] * le
-    if n_emissive or not a.sky_black:                # cosine-weighted directions (Malley), stratified
+        if whole:                                    # ... less the light the geometry hides
+            hid = ok.copy()
+            hid[ok] = occluded(a.triangles, np.broadcast_to(o[:, None], y.shape)[ok], (y - o[:, None])[ok],
+                               1.0 - eps * inv_d[ok], surfaces=surf)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lost = cx * cy / (a.pdf_a[t] * d2)
+            acc -= np.where(hid, lost, 0.0)[..., None] * a.emission[t]
+        else:
+            if surf is None:
+                le = a.emission[t]
+            else:                                    # the emission at y, weighed by its coverage
+                b1, b2 = (r1 * (1 - r2))[..., 0], (r1 * r2)[..., 0]       # y's weights of v1 and v2
+                le = np.zeros(t.shape + (3,))
+                _, _, le[ok] = surf.evaluate(t[ok], b1[ok], b2[ok])
+                cover = np.zeros(t.shape)
+                cover[ok] = coverage(surf, t[ok], b1[ok], b2[ok])
+                ok &= cover > 0                      # a hole emits nothing
+                le *= cover[..., None]
+            ok[ok] = ~occluded(a.triangles, np.broadcast_to(o[:, None], y.shape)[ok], (y - o[:, None])[ok],
+                               1.0 - eps * inv_d[ok], surfaces=surf)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                weight = cx / (a.pdf_a[t] * d2 / cy + cx / math.pi)
+            acc += np.where(ok, weight, 0.0)[..., None] * le
+    mis_emitters = n_emissive and not whole
+    if mis_emitters or not a.sky_black:              # cosine-weighted directions (Malley), stratified
         tu, tv = onb(n)
         u1 = (s + rng_uniform(seed, pr, ry, s, dim0 + DIM_SKY)) / ls
-        u2 = rng_uniform(seed, pr, ry, s, dim0 + DIM_SKY + 1)
+        u2 = rng_rotated(seed, pr, ry, dim0 + DIM_SKY + 1, radical_inverse24(s, 2))
         r, phi = np.sqrt(u1), 2.0 * math.pi * u2
         cx = np.sqrt(np.maximum(0.0, 1.0 - u1))
         w = ((r * np.cos(phi))[..., None] * tu[:, None] + (r * np.sin(phi))[..., None] * tv[:, None]
              + cx[..., None] * n[:, None])
         ow = np.broadcast_to(o[:, None], w.shape).reshape(-1, 3)
         wf = w.reshape(-1, 3)
-        if not n_emissive:
+        if not mis_emitters:
             free = ~occluded(a.triangles, ow, wf, np.inf, surfaces=surf)
             acc += np.where(free[:, None], math.pi * sky_radiance(a, wf), 0.0).reshape(acc.shape)
         else:
@@ -346,7 +425,7 @@ def gather_ray(arrays: SceneArrays, x, n, seed: int, probe, ray, light_samples: 
         np.minimum((rng_uniform(seed, pr, ry, 0, DIM_GATHER) * ls).astype(np.int64), ls - 1)
     tu, tv = onb(n)
     u1 = (sg + rng_uniform(seed, pr, ry, sg, DIM_SKY)) / ls
-    u2 = rng_uniform(seed, pr, ry, sg, DIM_SKY + 1)
+    u2 = rng_rotated(seed, pr, ry, DIM_SKY + 1, radical_inverse24(sg, 2))
     r, phi = np.sqrt(u1), 2.0 * math.pi * u2
     cx = np.sqrt(np.maximum(0.0, 1.0 - u1))
     w = (r * np.cos(phi))[:, None] * tu + (r * np.sin(phi))[:, None] * tv + cx[:, None] * n

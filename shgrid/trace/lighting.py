@@ -19,6 +19,7 @@ from ..core.color import LUMINANCE
 # The per-triangle record ``tri_info`` and the light record the kernels read (kernels/direct.h,
 # capture.cl, bounce.cl): float offsets, handed to the kernels by layout_defines().
 TRI_INFO_FLOATS = 12
+WHOLE_EMITTERS_MAX = 16  # emissive triangles kernels/direct.h takes whole (each point loops over them)
 TRI_INFO = {"NORMAL": 0, "ALBEDO": 3, "EMISSION": 6, "AREA": 9, "PDF": 10}  # 11: padding
 LIGHT_FLOATS = 16
 LIGHT = {"KIND": 0, "POSITION": 1, "DIRECTION": 4, "INTENSITY": 7, "COS_INNER": 10, "COS_OUTER": 11}
@@ -112,6 +113,8 @@ class SceneLighting:
         tris (T, 9), tri_info (T, 12), emissive (E,), emissive_cdf (E,), lights (L, 16), sky cube.
     bufs : list of device buffers, in the order of ``host``.
     n_emissive, n_lights, sky_black : int
+    whole : bool
+        Whether the emitters can be taken whole (:func:`whole_emitters`).
     """
 
     def __init__(self, scene):
@@ -122,13 +125,17 @@ class SceneLighting:
         self.tracer = Tracer(scene.triangles, materials=self.materials)
         (tris, info, emissive, self.n_emissive, cdf, lights, self.n_lights, sky) = scene_arrays(scene)
         self.sky_black = int(scene.sky.is_black)
+        self.whole = whole_emitters(scene, emissive[:self.n_emissive])
         self.host = [tris, info, emissive, cdf, lights, sky]
         self.bufs = [cl.to_device(a) for a in self.host]
 
-    def defines(self, light_samples: int) -> dict:
+    def defines(self, light_samples: int, whole: bool = False) -> dict:
+        """``-D`` constants of kernels/direct.h; ``whole``: take the emitters whole where the scene
+        allows it (:func:`whole_emitters`; exact-direct queries), else by MIS (the bake)."""
         return {**bvh.kernel_defines(self.tracer.bvh), **sh.kernel_defines(), **cubemap.kernel_defines(),
                 **self.materials.kernel_defines(), **layout_defines(),
-                "LIGHT_SAMPLES": int(light_samples), "SKY_SIZE": self.host[5].shape[1]}
+                "LIGHT_SAMPLES": int(light_samples), "SKY_SIZE": self.host[5].shape[1],
+                "EMITTERS_WHOLE": int(bool(whole) and self.whole)}
 
     def lighting_args(self) -> list:
         """Kernel arguments of direct_irradiance's scene, in its order (after the BVH), then the
@@ -140,6 +147,22 @@ class SceneLighting:
     def bvh_args(self) -> list:
         """The BVH's buffers (nodes, blocks, block_tri), the kernels' first scene arguments."""
         return list(self.tracer.device_buffers())
+
+
+def whole_emitters(scene, emissive) -> bool:
+    """Whether ``kernels/direct.h`` can take the scene's emitters whole (``EMITTERS_WHOLE``): at most
+    :data:`WHOLE_EMITTERS_MAX` emissive triangles, each of uniform, front-only radiance with no
+    holes (:func:`shgrid.trace.materials.uniform_emitter`)."""
+    emissive = np.asarray(emissive)
+    if not 0 < emissive.size <= WHOLE_EMITTERS_MAX:
+        return False
+    mats = np.asarray(scene.tri_material)[emissive]
+    color = scene.tri_color
+    for k in np.unique(mats):
+        faded = color is not None and bool((np.asarray(color)[emissive[mats == k], :, 3] < 1.0).any())
+        if not materials.uniform_emitter(scene.materials[k], faded):
+            return False
+    return True
 
 
 _CACHE: dict = {}

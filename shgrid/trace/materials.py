@@ -185,6 +185,15 @@ class MaterialTable:
         return self._bufs
 
 
+def uniform_emitter(m, color_alpha_below_one: bool = False) -> bool:
+    """Whether material ``m`` emits the same radiance everywhere, from its front alone, and has no
+    holes (``color_alpha_below_one``: its triangles' vertex colours have alpha below 1 somewhere):
+    no emission texture, single-sided, no alpha test (``kernels/direct.h``'s whole-emitter term
+    needs that)."""
+    return (_texture_of(m, "emission_texture") is None and not _get(m, "double_sided", False)
+            and not _alpha_test_needed(m, color_alpha_below_one))
+
+
 def needs_per_hit(scene) -> bool:
     """Whether :func:`pack` would switch the per-hit path on for ``scene`` (``MaterialTable.enabled``),
     without packing its textures (for estimates made before the bake)."""

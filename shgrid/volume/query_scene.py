@@ -44,5 +44,5 @@ def scene_kernel(options):
 
     lighting = scene_lighting(options.scene)
     kern = cl.kernel("query_scene.cl", "query_scene",
-                     {**lighting.defines(int(options.direct_samples)), **record.kernel_defines(options.half)})
+                     {**lighting.defines(int(options.direct_samples), whole=True), **record.kernel_defines(options.half)})
     return kern, SceneArgs(lighting, options.exact_direct, int(options.seed)).values()
