@@ -318,6 +318,33 @@ def mutated_bytes(sources, header: int, overwrite: int):
 
 # A corner under a lamp and a sky: a floor, a wall and a lamp facing down (its back a back face),
 # light of every kind the bake samples (emitter and sky by MIS, the final gather, bounces); add a [grid].
+# A rectangular lamp of radiance 2 facing down, 0.9 above the origin (SQUARE_LAMP; closed form in
+# tests/test_bake_capture.py), and a grey slab 0.45 below it that hides part of it from the origin
+# (a penumbra there). No [grid]: the tests add theirs.
+SQUARE_LAMP = """
+[[material]]
+name = "lamp"
+albedo = [0, 0, 0]
+emission = [2, 2, 2]
+[[object]]
+shape = "quad"
+corner = [-0.4, 0.9, 0.6]
+edge1 = [0, 0, -1.1]
+edge2 = [1.1, 0, 0]
+material = "lamp"
+"""
+SLAB = """
+[[material]]
+name = "slab"
+albedo = [0.5, 0.5, 0.5]
+[[object]]
+shape = "quad"
+corner = [0.1, 0.45, 0.5]
+edge1 = [0.8, 0, 0]
+edge2 = [0, 0, -1.0]
+material = "slab"
+"""
+
 LAMP_CORNER = """
 [[material]]
 name = "floor"

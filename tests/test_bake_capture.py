@@ -16,7 +16,7 @@ from shgrid.io import exr
 from shgrid.reference import capture as ref
 from shgrid.scene import load_scene
 
-from conftest import LAMP_CORNER, RTOL_PROJECT
+from conftest import LAMP_CORNER, RTOL_PROJECT, SLAB, SQUARE_LAMP
 
 # t of a primary ray, float32 kernel vs float64: as in test_trace (measured ≤ 6e-7 here).
 RTOL_T = 1e-5
@@ -278,34 +278,11 @@ def test_bake_adds_the_delta_lights(tmp_path, bounces):
     assert np.abs(deltas[1:]).max() > 0.1 * scale and np.abs(hidden).max() == 0 and np.abs(deltas[0]).max() > 0
 
 
-# A rectangular lamp of radiance 2 facing down, 0.9 above the origin; nothing else.
-SQUARE_LAMP = """
-[[material]]
-name = "lamp"
-albedo = [0, 0, 0]
-emission = [2, 2, 2]
-[[object]]
-shape = "quad"
-corner = [-0.4, 0.9, 0.6]
-edge1 = [0, 0, -1.1]
-edge2 = [1.1, 0, 0]
-material = "lamp"
+ORIGIN_PROBE = """
 [grid]
 min = [0, 0, 0]
 max = [0, 0, 0]
 dims = [1, 1, 1]
-"""
-# ... and a grey slab 0.45 below it that shades the origin's view of part of it (a penumbra).
-SQUARE_LAMP_AND_SLAB = SQUARE_LAMP + """
-[[material]]
-name = "slab"
-albedo = [0.5, 0.5, 0.5]
-[[object]]
-shape = "quad"
-corner = [0.1, 0.45, 0.5]
-edge1 = [0.8, 0, 0]
-edge2 = [0, 0, -1.0]
-material = "slab"
 """
 
 
@@ -331,7 +308,7 @@ def lamp_estimates(scene, normals, light_samples, whole=False, seed=1):
 
 def test_mirror_direct_light_under_a_square_lamp(tmp_path):
     # The mirror's emitter/cosine MIS against the closed form.
-    scene = load(tmp_path, SQUARE_LAMP)
+    scene = load(tmp_path, SQUARE_LAMP + ORIGIN_PROBE)
     e = lamp_estimates(scene, np.tile([0.0, 1.0, 0.0], (1024, 1)), 64)
     # One estimate spreads by 0.6 % (stratified samples), so their mean by 0.02 %: 0.4 % still
     # catches a missing MIS weight (2x) or a pdf left per m² instead of per steradian.
@@ -360,7 +337,7 @@ def test_radical_inverses_and_rotation():
 def test_light_samples_are_stratified(tmp_path):
     # 64 samples of one point spread far less than 64 independent ones would: one sample per
     # estimate is plain independent sampling (its spread / 8 is what 64 independent samples give).
-    scene = load(tmp_path, SQUARE_LAMP)
+    scene = load(tmp_path, SQUARE_LAMP + ORIGIN_PROBE)
     tilted = np.tile([0.3, 1.0, -0.2], (4096, 1)) / np.linalg.norm([0.3, 1.0, -0.2])
     one = lamp_estimates(scene, tilted, 1)[:, 0]
     many = lamp_estimates(scene, tilted[:256], 64)[:, 0]
@@ -371,7 +348,7 @@ def test_light_samples_are_stratified(tmp_path):
 def test_whole_emitters_in_full_view_are_exact(tmp_path):
     # Nothing hides the lamp: the closed form alone, whatever the seed, facing up and tilted so
     # that the lamp straddles the horizon (clipped there); the tilted value against MIS's mean.
-    scene = load(tmp_path, SQUARE_LAMP)
+    scene = load(tmp_path, SQUARE_LAMP + ORIGIN_PROBE)
     assert ref.scene_arrays(scene).whole
     up = np.tile([0.0, 1.0, 0.0], (8, 1))
     # The scene holds its vertices in float32 (0.9 is off by 3e-8 of itself there).
@@ -389,7 +366,7 @@ def test_whole_emitters_are_unbiased_in_a_penumbra(tmp_path):
     # The slab hides part of the lamp: closed form less the hidden light's area samples, against
     # MIS, both averaged over independent counters. (Here, where 40 % of the lamp is hidden, the
     # two spread alike; the closed form's gain is where the emitters are in full view.)
-    scene = load(tmp_path, SQUARE_LAMP_AND_SLAB)
+    scene = load(tmp_path, SQUARE_LAMP + SLAB + ORIGIN_PROBE)
     up = np.tile([0.0, 1.0, 0.0], (1024, 1))
     whole, mis = lamp_estimates(scene, up, 16, whole=True)[:, 0], lamp_estimates(scene, up, 16)[:, 0]
     se = math.hypot(whole.std(), mis.std()) / math.sqrt(len(up))

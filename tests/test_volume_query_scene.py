@@ -14,7 +14,7 @@ from shgrid.core.grid import Grid
 from shgrid.scene import load_scene
 from shgrid.volume import ProbeVolume
 
-from conftest import BLACK_FLOOR_AND_LIGHT, RTOL_FURNACE, SCENES, random_unit, write_scene
+from conftest import BLACK_FLOOR_AND_LIGHT, RTOL_FURNACE, SCENES, SLAB, SQUARE_LAMP, random_unit, write_scene
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 
@@ -104,35 +104,15 @@ def test_furnace_exact_direct(rng):
     np.testing.assert_allclose(e.mean(axis=0), 2 * np.pi, rtol=RTOL_FURNACE)
 
 
-# A lamp facing down over a floor, a slab casting a penumbra, and (``double_sided``) a lamp the
-# emitters' closed form cannot take (it shines from both sides): kernels/direct.h by MIS there.
-LAMP_OVER_SLAB = """
-[[material]]
-name = "lamp"
-albedo = [0, 0, 0]
-emission = [3, 2, 1]
-{extra}
-[[material]]
-name = "grey"
-albedo = [0.5, 0.5, 0.5]
-[[object]]
-shape = "quad"
-corner = [-0.4, 0.9, 0.6]
-edge1 = [0, 0, -1.1]
-edge2 = [1.1, 0, 0]
-material = "lamp"
-[[object]]
-shape = "quad"
-corner = [0.1, 0.45, 0.5]
-edge1 = [0.8, 0, 0]
-edge2 = [0, 0, -1.0]
-material = "grey"
+# conftest's lamp and slab over a floor; ``double_sided`` makes a lamp the emitters' closed form
+# cannot take (it shines from both sides): kernels/direct.h samples it by MIS.
+FLOOR_AND_GRID = """
 [[object]]
 shape = "quad"
 corner = [-2, 0, 2]
 edge1 = [4, 0, 0]
 edge2 = [0, 0, -4]
-material = "grey"
+material = "slab"
 [grid]
 min = [-1, 0.1, -1]
 max = [1, 0.8, 1]
@@ -140,14 +120,15 @@ dims = [2, 2, 2]
 """
 
 
-@pytest.mark.parametrize("extra, whole", [("", True), ("double_sided = true", False)])
+@pytest.mark.parametrize("extra, whole", [("", True), ("\ndouble_sided = true", False)])
 def test_exact_direct_matches_the_mirror(tmp_path, rng, extra, whole):
     # The query's direct light, point by point, against shgrid.reference.capture.direct_irradiance
     # on the same counters (seed, point, ray 0): the emitters whole (closed form less the hidden
     # part) or by MIS, penumbra included; kept >= 0 as the kernel keeps it.
     from shgrid.reference import capture as ref
 
-    scene = load_scene(write_scene(tmp_path, LAMP_OVER_SLAB.format(extra=extra)))
+    lamp = SQUARE_LAMP.replace("emission = [2, 2, 2]", "emission = [3, 2, 1]" + extra)
+    scene = load_scene(write_scene(tmp_path, lamp + SLAB + FLOOR_AND_GRID))
     a = ref.scene_arrays(scene)
     assert a.whole == whole
     g = scene.grid
