@@ -18,19 +18,67 @@
  * visiting order changes no bit of it. With VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments);
  * float64 mirror: shgrid/reference/query.py.
  */
-/* PoCL's clang kept volume_locate and volume_blend_cell out of line here (a call each, the cell
- * passed through the stack); forced inline, with the two points' cells in a pair of slots that
- * swap roles instead of a struct copy a point, the kernel takes 13-15 % less time a point
- * (median of 12 interleaved runs, 2^20 points sorted by cell, 64^3 volume, leak validity), with
- * results unchanged to the bit. bounce.cl keeps the header's plain inline. */
-#ifdef __clang__
-#define VS_INLINE static inline __attribute__((always_inline))
-#endif
+/* Each work-item takes QUERY_POINTS_PER_ITEM consecutive points in blocks of 16, in two steps.
+ * Across the block's points, 16 lanes at a time (float16 vectors): the normals normalised, the
+ * moved positions, the bad and outside points counted, the cells found (one multiply an axis, the
+ * scale (n - 1) / (h - l) computed once), the 8 trilinear weights times validity (its 8 loads a
+ * gather each) and their sum, the weights renormalised, and the 9 basis values of the polynomial;
+ * all into private arrays. Then point by point: a record is two float16 halves (coefficients 0..7
+ * of R and G; of B, then R8 G8 B8 and the validity), so the blend of a corner is two FMAs of 16
+ * lanes, and the polynomial two multiplies and a few shuffles of the two sums. */
 #include "leak.h"
 
 #ifndef QUERY_POINTS_PER_ITEM
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM missing: build through shgrid.core.cl (shgrid.volume.query.query_defines)"
 #endif
+#define QUERY_LANES 16
+#if QUERY_POINTS_PER_ITEM % QUERY_LANES
+#error "kernels/query.cl: QUERY_POINTS_PER_ITEM must be a multiple of 16"
+#endif
+
+#ifdef VOLUME_RECORD_HALF
+#define QUERY_LOAD16(rec) vload_half16(0, (rec))
+#else
+#define QUERY_LOAD16(rec) (*(__global const float16 *)(rec))
+#endif
+
+/* Vector conversions and sqrt inline (PoCL's library keeps convert_* and sqrt out of line), and
+ * the validity of 16 probes in one gather where AVX-512 has it. */
+#ifdef __clang__
+#define QUERY_TO_INT(v) __builtin_convertvector((v), int16)
+#define QUERY_TO_FLOAT(v) __builtin_convertvector((v), float16)
+#else
+#define QUERY_TO_INT(v) convert_int16_rtz(v)
+#define QUERY_TO_FLOAT(v) convert_float16(v)
+#endif
+#if defined(__clang__) && defined(__AVX512F__)
+#define QUERY_SQRT(v) __builtin_ia32_sqrtps512((v), 4)
+#else
+#define QUERY_SQRT(v) sqrt(v)
+#endif
+
+/* The validity of probes idx (16 lanes; live: the lanes in use, the others read probe 0). */
+inline float16 query_validity(__global const volume_record_t *restrict records, int16 idx)
+{
+#if defined(__clang__) && defined(__AVX512F__) && !defined(VOLUME_RECORD_HALF)
+    return __builtin_ia32_gathersiv16sf((float16)0.0f, records + VOLUME_RECORD_TAIL + 3,
+                                        idx * VOLUME_RECORD, (ushort)0xffff, 4);
+#else
+    int ii[QUERY_LANES];
+    float v[QUERY_LANES];
+    *(int16 *)ii = idx;
+    for (int j = 0; j < QUERY_LANES; ++j)
+#ifdef VOLUME_RECORD_HALF
+        v[j] = vload_half(0, records + (size_t)ii[j] * VOLUME_RECORD + VOLUME_RECORD_TAIL + 3);
+#else
+        v[j] = records[(size_t)ii[j] * VOLUME_RECORD + VOLUME_RECORD_TAIL + 3];
+#endif
+    return *(float16 *)v;
+#endif
+}
+
+#define QUERY_CLAMP(x, a, b) (!((x) >= (a)) ? (float16)(a) : ((x) > (b) ? (float16)(b) : (x)))
+#define QUERY_MIN(a, b) ((a) < (b) ? (a) : (b))
 
 __kernel void query(__global const volume_record_t *restrict records,
                     __global const int *restrict nearest,
@@ -47,41 +95,164 @@ __kernel void query(__global const volume_record_t *restrict records,
                     const float normal_offset, const float sigma1, const float sigma2,
                     const int clamp_negative, const int n)
 {
-    /* Several points per work-item, and point i + 1 located before point i is blended: PoCL's
-     * per-work-item overhead was half a query's time, and locating ahead lets the core start on
-     * the next point's (mostly uncached) probes sooner: 13 -> 16 Mpoints/s on random points in a
-     * 64^3 volume, 34 -> 46 with the probes in cache (benchmarks/bench_query.py). Point i's
-     * direction, moved position and cell are in slot c = (i - i0) & 1, point i + 1's in the other. */
     const int i0 = get_global_id(0) * QUERY_POINTS_PER_ITEM;
     const int i1 = VS_MINI(i0 + QUERY_POINTS_PER_ITEM, n);
     if (i0 >= i1)
         return;
-    const volume_grid g = {lx, ly, lz, hx, hy, hz, nx, ny, nz};
-    float u[2][3], pt[2][3];
-    volume_cell cells[2];
-    int outs[2];
-    int bad = !query_point(positions, normals, i0, normal_offset, u[0], pt[0]);
-    outs[0] = volume_locate(g, pt[0][0], pt[0][1], pt[0][2], &cells[0]);
-    for (int i = i0; i < i1; ++i) {
-        const int c = (i - i0) & 1, nc = c ^ 1;
-        if (i + 1 < i1) {
-            bad += !query_point(positions, normals, i + 1, normal_offset, u[nc], pt[nc]);
-            outs[nc] = volume_locate(g, pt[nc][0], pt[nc][1], pt[nc][2], &cells[nc]);
+    /* grid coordinate = (p - lo) * scale, clamped to [0, n - 1]; cells [0, n - 2] */
+    const float scx = nx > 1 ? (nx - 1) / (hx - lx) : 0.0f, scy = ny > 1 ? (ny - 1) / (hy - ly) : 0.0f;
+    const float scz = nz > 1 ? (nz - 1) / (hz - lz) : 0.0f;
+    const float mx = (float)(nx - 1), my = (float)(ny - 1), mz = (float)(nz - 1);
+    const int cmx = VS_MAXI(nx - 2, 0), cmy = VS_MAXI(ny - 2, 0), cmz = VS_MAXI(nz - 2, 0);
+    const int sx = nx > 1 ? 1 : 0, sy = ny > 1 ? nx : 0, sz = nz > 1 ? nx * ny : 0;
+    const int corner_offset[8] = {0, sx, sy, sx + sy, sz, sx + sz, sy + sz, sx + sy + sz};
+    const int use_validity = leak_mode != LEAK_NONE, use_extra = leak_mode == LEAK_VISIBILITY;
+    /* y_k = kk_k m_k + kd_k on the monomials m = (1, y, z, x, xy, yz, zz, xz), y8 = k8 (xx - yy):
+     * sh_basis9_weighted times A_l sigma_l (as volume_irradiance) */
+    const float a1 = SH_AHAT1 * sigma1, a2 = SH_AHAT2 * sigma2;
+    const float k0 = SH_AHAT0 * SH_C00, k1 = a1 * SH_C1, k2 = a2 * SH_C2_MIXED, k6 = a2 * (3.0f * SH_C20);
+    const float d6 = -a2 * SH_C20, k8 = a2 * SH_C22;
+    const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    int16 outs = 0, bad = 0;
+    for (int b0 = i0; b0 < i1; b0 += QUERY_LANES) {
+        const int count = VS_MINI(QUERY_LANES, i1 - b0);
+        float16 px, py, pz, ux, uy, uz;
+        if (count == QUERY_LANES) {
+            float16 ch[3];
+            deinterleave16(positions + 3 * b0, ch);
+            px = ch[0]; py = ch[1]; pz = ch[2];
+            deinterleave16(normals + 3 * b0, ch);
+            ux = ch[0]; uy = ch[1]; uz = ch[2];
+        } else {   /* the last, partial block: its free lanes repeat its last point */
+            float t[6][QUERY_LANES];
+            for (int j = 0; j < QUERY_LANES; ++j) {
+                const int i = b0 + VS_MINI(j, count - 1);
+                for (int k = 0; k < 3; ++k) {
+                    t[k][j] = positions[3 * i + k];
+                    t[3 + k][j] = normals[3 * i + k];
+                }
+            }
+            px = *(float16 *)t[0]; py = *(float16 *)t[1]; pz = *(float16 *)t[2];
+            ux = *(float16 *)t[3]; uy = *(float16 *)t[4]; uz = *(float16 *)t[5];
         }
-        if (outs[c])
-            atomic_inc(outside);
-        float extra[8];
-        const int use_extra = leak_mode == LEAK_VISIBILITY;
-        if (use_extra)
-            visibility_weights(visibility, vis_size, probe_offsets, relocated, g, &cells[c], pt[c][0], pt[c][1], pt[c][2], u[c][0], u[c][1], u[c][2], extra);
-        float8 ar, ag, ab;
-        float4 a8;
-        volume_blend_cell(records, nearest, g, &cells[c], use_extra ? extra : 0, leak_mode != LEAK_NONE,
-                          &ar, &ag, &ab, &a8);
-        query_store(out, i, volume_irradiance(ar, ag, ab, a8, u[c][0], u[c][1], u[c][2], sigma1, sigma2), clamp_negative);
+        const int16 live = lane < count;
+        /* query_point, 16 at a time: unit normal and moved position; a zero-length or non-finite
+         * normal or a non-finite position is counted (the host then names it) and made harmless */
+        const float16 len2 = ux * ux + uy * uy + uz * uz;
+        const int16 ok = len2 > 0.0f & len2 < INFINITY & ((px - px) + (py - py) + (pz - pz)) == 0.0f;
+        bad -= ~ok & live;
+        const float16 inv_len = 1.0f / QUERY_SQRT(len2);
+        ux = ok ? ux * inv_len : 0.0f; uy = ok ? uy * inv_len : 1.0f; uz = ok ? uz * inv_len : 0.0f;
+        px = ok ? px + normal_offset * ux : 0.0f;
+        py = ok ? py + normal_offset * uy : 0.0f;
+        pz = ok ? pz + normal_offset * uz : 0.0f;
+        outs -= (px < lx | py < ly | pz < lz | px > hx | py > hy | pz > hz) & live;
+        /* volume_locate */
+        const float16 gx = QUERY_CLAMP((px - lx) * scx, 0.0f, mx), gy = QUERY_CLAMP((py - ly) * scy, 0.0f, my);
+        const float16 gz = QUERY_CLAMP((pz - lz) * scz, 0.0f, mz);
+        const int16 cx = QUERY_MIN(QUERY_TO_INT(gx), cmx), cy = QUERY_MIN(QUERY_TO_INT(gy), cmy);
+        const int16 cz = QUERY_MIN(QUERY_TO_INT(gz), cmz);
+        const float16 fx = gx - QUERY_TO_FLOAT(cx), fy = gy - QUERY_TO_FLOAT(cy), fz = gz - QUERY_TO_FLOAT(cz);
+        const float16 ex = 1.0f - fx, ey = 1.0f - fy, ez = 1.0f - fz;
+        const int16 base = cx + nx * (cy + ny * cz);
+        const float16 wxy[4] = {ex * ey, fx * ey, ex * fy, fx * fy};
+        /* per point, lane j of each: the base probe, the 8 weights, the probe for no weight, y_k */
+        int bases[QUERY_LANES], fallback[QUERY_LANES];
+        float w[8][QUERY_LANES], y[9][QUERY_LANES];
+        *(int16 *)bases = base;
+        #pragma unroll
+        for (int c = 0; c < 8; ++c) {
+            float16 wc = wxy[c & 3] * (c < 4 ? ez : fz);
+            if (use_validity)
+                wc *= query_validity(records, base + corner_offset[c]);
+            *(float16 *)w[c] = wc;
+        }
+        if (use_extra) {   /* visibility: the Chebyshev weights, point by point */
+            const volume_grid g = {lx, ly, lz, hx, hy, hz, nx, ny, nz};
+            float p3[6][QUERY_LANES];
+            *(float16 *)p3[0] = px; *(float16 *)p3[1] = py; *(float16 *)p3[2] = pz;
+            *(float16 *)p3[3] = ux; *(float16 *)p3[4] = uy; *(float16 *)p3[5] = uz;
+            for (int j = 0; j < count; ++j) {
+                volume_cell cell;
+                for (int c = 0; c < 8; ++c)
+                    cell.idx[c] = bases[j] + corner_offset[c];
+                float extra[8];
+                visibility_weights(visibility, vis_size, probe_offsets, relocated, g, &cell,
+                                   p3[0][j], p3[1][j], p3[2][j], p3[3][j], p3[4][j], p3[5][j], extra);
+                for (int c = 0; c < 8; ++c)
+                    w[c][j] *= extra[c];
+            }
+        }
+        float16 wsum = 0.0f;
+        #pragma unroll
+        for (int c = 0; c < 8; ++c)
+            wsum += *(float16 *)w[c];
+        const int16 any = wsum > 0.0f;
+        const float16 inv = any ? 1.0f / wsum : 0.0f;
+        #pragma unroll
+        for (int c = 0; c < 8; ++c)
+            *(float16 *)w[c] *= inv;
+        /* no weight: the corner nearest to the point (ties toward the upper corner, as the reference) */
+        const int16 rx = QUERY_MIN(QUERY_TO_INT(gx + 0.5f), nx - 1), ry = QUERY_MIN(QUERY_TO_INT(gy + 0.5f), ny - 1);
+        const int16 rz = QUERY_MIN(QUERY_TO_INT(gz + 0.5f), nz - 1);
+        *(int16 *)fallback = any ? -1 : rx + nx * (ry + ny * rz);
+        *(float16 *)y[0] = k0;
+        *(float16 *)y[1] = k1 * uy;
+        *(float16 *)y[2] = k1 * uz;
+        *(float16 *)y[3] = k1 * ux;
+        *(float16 *)y[4] = k2 * (ux * uy);
+        *(float16 *)y[5] = k2 * (uy * uz);
+        *(float16 *)y[6] = k6 * (uz * uz) + d6;
+        *(float16 *)y[7] = k2 * (ux * uz);
+        *(float16 *)y[8] = k8 * (ux * ux - uy * uy);
+        /* point by point: the blend and the polynomial */
+        for (int j = 0; j < count; ++j) {
+            float16 lo, hi;   /* lo: R0..7 G0..7; hi: B0..7, R8 G8 B8, validity, padding */
+            if (fallback[j] < 0) {
+                __global const volume_record_t *r = records + (size_t)bases[j] * VOLUME_RECORD;
+                float16 lo2, hi2;
+                lo = w[0][j] * QUERY_LOAD16(r);
+                hi = w[0][j] * QUERY_LOAD16(r + 16);
+                lo2 = w[1][j] * QUERY_LOAD16(r + corner_offset[1] * VOLUME_RECORD);
+                hi2 = w[1][j] * QUERY_LOAD16(r + corner_offset[1] * VOLUME_RECORD + 16);
+                #pragma unroll
+                for (int c = 2; c < 8; c += 2) {
+                    __global const volume_record_t *r0 = r + corner_offset[c] * VOLUME_RECORD;
+                    __global const volume_record_t *r1 = r + corner_offset[c + 1] * VOLUME_RECORD;
+                    lo += w[c][j] * QUERY_LOAD16(r0);
+                    hi += w[c][j] * QUERY_LOAD16(r0 + 16);
+                    lo2 += w[c + 1][j] * QUERY_LOAD16(r1);
+                    hi2 += w[c + 1][j] * QUERY_LOAD16(r1 + 16);
+                }
+                lo += lo2; hi += hi2;
+            } else {
+                __global const volume_record_t *r = records + (size_t)nearest[fallback[j]] * VOLUME_RECORD;
+                lo = QUERY_LOAD16(r);
+                hi = QUERY_LOAD16(r + 16);
+            }
+            const float8 yk = (float8)(y[0][j], y[1][j], y[2][j], y[3][j], y[4][j], y[5][j], y[6][j], y[7][j]);
+            const float y8 = y[8][j];
+            const float16 p0 = lo * (float16)(yk, yk);
+            const float16 p1 = hi * (float16)(yk, y8, y8, y8, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f);
+            /* groups of 4: R, G, B partial sums and (R8 y8, G8 y8, B8 y8, 0) */
+            const float16 q = (float16)(p0.s0123, p0.s89ab, p1.s0123, p1.s89ab)
+                            + (float16)(p0.s4567, p0.scdef, p1.s4567, p1.scdef);
+            float16 s = q + q.s1032547698badcfe;
+            s = s + s.s23016745ab89efcd;
+            query_store(out, b0 + j, s.s048 + q.scde, clamp_negative);
+        }
     }
-    if (bad)
-        atomic_add(outside + 1, bad);
+    int o[QUERY_LANES], b[QUERY_LANES], so = 0, sb = 0;
+    *(int16 *)o = outs;
+    *(int16 *)b = bad;
+    for (int j = 0; j < QUERY_LANES; ++j) {
+        so += o[j];
+        sb += b[j];
+    }
+    if (so)
+        atomic_add(outside, so);
+    if (sb)
+        atomic_add(outside + 1, sb);
 }
 
 /* Reordering, so that points that share probes are blended one after the other and find them in
