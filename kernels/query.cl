@@ -11,21 +11,28 @@
  * test measures from the moved probes); positions, normals: (N, 3) (normals
  * normalised here); out: (N, 3);
  * outside: 2 counters, points outside the box and points with a bad position or normal (the host
- * then finds and names them); with use_order, positions and normals come in visiting order
- * (query_scatter below), out takes the results in that same order and query_gather puts them
- * back at the points' own indices (order, the input index of each slot, is read by
- * kernels/query_scene.cl only, for its seeds). Each point's result is computed alone, so the
- * visiting order changes no bit of it. With VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments);
- * float64 mirror: shgrid/reference/query.py.
+ * then finds and names them), each work-item adding its counts once; with use_order the points
+ * are read in visiting order, slot s being point order[s] (query_scatter below), out takes the
+ * results in that same order and query_gather puts them back at the points' own indices. Each
+ * point's result is computed alone, so the visiting order changes no bit of it. With
+ * VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs
+ * names these arguments); float64 mirror: shgrid/reference/query.py.
  */
-/* Each work-item takes QUERY_POINTS_PER_ITEM consecutive points in blocks of 16, in two steps.
- * Across the block's points, 16 lanes at a time (float16 vectors): the normals normalised, the
- * moved positions, the bad and outside points counted, the cells found (one multiply an axis, the
- * scale (n - 1) / (h - l) computed once), the 8 trilinear weights times validity (its 8 loads a
- * gather each) and their sum, the weights renormalised, and the 9 basis values of the polynomial;
- * all into private arrays. Then point by point: a record is two float16 halves (coefficients 0..7
- * of R and G; of B, then R8 G8 B8 and the validity), so the blend of a corner is two FMAs of 16
- * lanes, and the polynomial two multiplies and a few shuffles of the two sums. */
+/* Each work-item takes QUERY_POINTS_PER_ITEM consecutive slots in blocks of 16, in two steps.
+ * First across the block's points, 16 lanes at a time (float16 vectors): the normals normalised,
+ * the moved positions, the bad and outside points counted, the cells found (one multiply an axis,
+ * the scale (n - 1) / (h - l) computed once), the 8 trilinear weights times validity (a gather of
+ * 16 probes' validity a corner) and their sum, the weights renormalised, and the 9 basis values of
+ * the polynomial, all into private arrays; in visiting order the points themselves are gathered
+ * through order, and the next block's prefetched. Then point by point: a record is two float16
+ * halves (coefficients 0..7 of R and G; of B, then R8 G8 B8 and the validity), so the blend of a
+ * corner is two FMAs of 16 lanes, and the polynomial two multiplies and a few shuffles of the two
+ * sums. Against the previous kernel (a point at a time, scalar, two points pipelined in slots,
+ * an atomic per outside point; about 650 instructions a point) about 110 instructions a point
+ * and half the time or less (interleaved A/B in one process, 2^20 points sorted by cell, 64^3
+ * volume, leak validity: 76 against 129-164 ns a point, 50 against 112 with the probes in cache,
+ * on the 2-core VM while shared; benchmarks/bench_query.py has the end-to-end rates).
+ * volume_sample.h's scalar code stays bounce.cl's. */
 #include "leak.h"
 
 #ifndef QUERY_POINTS_PER_ITEM
@@ -55,6 +62,30 @@
 #define QUERY_SQRT(v) __builtin_ia32_sqrtps512((v), 4)
 #else
 #define QUERY_SQRT(v) sqrt(v)
+#endif
+
+/* 16 floats p[idx[j]] (idx: offsets in floats), 16 consecutive ints, a prefetch */
+#if defined(__clang__) && defined(__AVX512F__)
+#define QUERY_GATHER(p, idx) __builtin_ia32_gathersiv16sf((float16)0.0f, (p), (idx), (ushort)0xffff, 4)
+#else
+inline float16 query_gather(__global const float *restrict p, int16 idx)
+{
+    int ii[QUERY_LANES];
+    float v[QUERY_LANES];
+    *(int16 *)ii = idx;
+    for (int j = 0; j < QUERY_LANES; ++j)
+        v[j] = p[ii[j]];
+    return *(float16 *)v;
+}
+#define QUERY_GATHER(p, idx) query_gather((p), (idx))
+#endif
+#ifdef __clang__
+typedef int int16u __attribute__((ext_vector_type(16), aligned(4)));
+#define QUERY_LOADI16(p) (*(__global const int16u *)(p))
+#define QUERY_PREFETCH(p) __builtin_prefetch((p))
+#else
+#define QUERY_LOADI16(p) vload16(0, (p))
+#define QUERY_PREFETCH(p) prefetch((p), 1)
 #endif
 
 /* The validity of probes idx (16 lanes; live: the lanes in use, the others read probe 0). */
@@ -117,7 +148,16 @@ __kernel void query(__global const volume_record_t *restrict records,
     for (int b0 = i0; b0 < i1; b0 += QUERY_LANES) {
         const int count = VS_MINI(QUERY_LANES, i1 - b0);
         float16 px, py, pz, ux, uy, uz;
-        if (count == QUERY_LANES) {
+        if (use_order && count == QUERY_LANES) {
+            const int16 idx = 3 * QUERY_LOADI16(order + b0);
+            px = QUERY_GATHER(positions, idx); py = QUERY_GATHER(positions + 1, idx); pz = QUERY_GATHER(positions + 2, idx);
+            ux = QUERY_GATHER(normals, idx); uy = QUERY_GATHER(normals + 1, idx); uz = QUERY_GATHER(normals + 2, idx);
+            /* the next block's points, while this one is blended */
+            for (int j = b0 + QUERY_LANES; j < VS_MINI(b0 + 2 * QUERY_LANES, n); ++j) {
+                QUERY_PREFETCH(positions + 3 * order[j]);
+                QUERY_PREFETCH(normals + 3 * order[j]);
+            }
+        } else if (count == QUERY_LANES) {
             float16 ch[3];
             deinterleave16(positions + 3 * b0, ch);
             px = ch[0]; py = ch[1]; pz = ch[2];
@@ -126,7 +166,7 @@ __kernel void query(__global const volume_record_t *restrict records,
         } else {   /* the last, partial block: its free lanes repeat its last point */
             float t[6][QUERY_LANES];
             for (int j = 0; j < QUERY_LANES; ++j) {
-                const int i = b0 + VS_MINI(j, count - 1);
+                const int slot = b0 + VS_MINI(j, count - 1), i = use_order ? order[slot] : slot;
                 for (int k = 0; k < 3; ++k) {
                     t[k][j] = positions[3 * i + k];
                     t[3 + k][j] = normals[3 * i + k];
@@ -258,16 +298,19 @@ __kernel void query(__global const volume_record_t *restrict records,
 /* Reordering, so that points that share probes are blended one after the other and find them in
  * cache (random points in a 64^3 volume otherwise miss it on every probe): a counting sort of the
  * points by bucket, a block of 2^bucket_shift cells a side, stable within a bucket. query_buckets
- * gives each point its bucket (from its position, clamped to the box) and counts the buckets of
- * each of the ranges of `range` consecutive points; query_offsets turns the counts into the first
- * slot of each (bucket, range) pair, buckets in flat order i + bnx (j + bny k), ranges in order;
- * query_scatter puts each point's index, position and normal in its slot and overwrites the
+ * gives each point its bucket (from its position, clamped to the box; 16 points at a time) and
+ * counts the buckets of each of the ranges of `range` consecutive points; query_offsets turns the
+ * counts into the first slot of each (bucket, range) pair, buckets in flat order i + bnx (j + bny
+ * k), ranges in order; query_scatter puts each point's index in its slot and overwrites the
  * point's key with its slot. order is then the stable sort of the points by bucket (mirror:
  * shgrid.reference.query.visiting_order), keys its inverse, which query_gather reads to put the
  * results, written by the query in visiting order, back in the input's order: random reads there
  * cost less than the query's random writes did (15 against 50 ns a point, random points in a 64^3
- * volume). keys, order: (N,) int; counts: (ranges, bnx bny bnz) int. The host skips all of it
- * where a sample of the points shows them already in long runs per bucket (as a mesh's vertices come). */
+ * volume). The query reads the points through order rather than a sorted copy: the scatter of
+ * the index alone takes 4-5 ns a point where copying positions and normals too took 17-31, about
+ * what the query's gathers of the points cost it (same process, shared VM). keys, order: (N,)
+ * int; counts: (ranges, bnx bny bnz) int. The host skips all of it where a sample of the points
+ * shows them already in long runs per bucket (as a mesh's vertices come). */
 __kernel void query_buckets(__global const float *restrict positions,
                             const float lx, const float ly, const float lz,
                             const float hx, const float hy, const float hz,
@@ -284,10 +327,26 @@ __kernel void query_buckets(__global const float *restrict positions,
     const int i0 = r * range, i1 = VS_MINI(i0 + range, n);
     const float sx = nx > 1 ? (nx - 1) / (hx - lx) : 0.0f, sy = ny > 1 ? (ny - 1) / (hy - ly) : 0.0f;
     const float sz = nz > 1 ? (nz - 1) / (hz - lz) : 0.0f;
-    for (int i = i0; i < i1; ++i) {
-        const int bx = (int)(VS_CLAMPF((positions[3 * i] - lx) * sx, 0.0f, (float)(nx - 1))) >> bucket_shift;
-        const int by = (int)(VS_CLAMPF((positions[3 * i + 1] - ly) * sy, 0.0f, (float)(ny - 1))) >> bucket_shift;
-        const int bz = (int)(VS_CLAMPF((positions[3 * i + 2] - lz) * sz, 0.0f, (float)(nz - 1))) >> bucket_shift;
+    const float mx = (float)(nx - 1), my = (float)(ny - 1), mz = (float)(nz - 1);
+    int i = i0;
+    /* 16 keys at a time, then their counts */
+    for (; i + QUERY_LANES <= i1; i += QUERY_LANES) {
+        float16 p[3];
+        deinterleave16(positions + 3 * i, p);
+        const int16 bx = QUERY_MIN(QUERY_TO_INT(QUERY_CLAMP((p[0] - lx) * sx, 0.0f, mx)) >> bucket_shift, bnx - 1);
+        const int16 by = QUERY_MIN(QUERY_TO_INT(QUERY_CLAMP((p[1] - ly) * sy, 0.0f, my)) >> bucket_shift, bny - 1);
+        const int16 bz = QUERY_MIN(QUERY_TO_INT(QUERY_CLAMP((p[2] - lz) * sz, 0.0f, mz)) >> bucket_shift, bnz - 1);
+        int k[QUERY_LANES];
+        *(int16 *)k = bx + bnx * (by + bny * bz);
+        for (int j = 0; j < QUERY_LANES; ++j) {
+            keys[i + j] = k[j];
+            ++c[k[j]];
+        }
+    }
+    for (; i < i1; ++i) {
+        const int bx = (int)(VS_CLAMPF((positions[3 * i] - lx) * sx, 0.0f, mx)) >> bucket_shift;
+        const int by = (int)(VS_CLAMPF((positions[3 * i + 1] - ly) * sy, 0.0f, my)) >> bucket_shift;
+        const int bz = (int)(VS_CLAMPF((positions[3 * i + 2] - lz) * sz, 0.0f, mz)) >> bucket_shift;
         const int key = VS_MINI(bx, bnx - 1) + bnx * (VS_MINI(by, bny - 1) + bny * VS_MINI(bz, bnz - 1));
         keys[i] = key;
         ++c[key];
@@ -308,10 +367,7 @@ __kernel void query_offsets(__global int *restrict counts, const int buckets, co
 }
 
 __kernel void query_scatter(__global int *restrict keys, __global int *restrict counts,
-                            const int buckets, const int n, const int range,
-                            __global const float *restrict positions, __global const float *restrict normals,
-                            __global int *restrict order, __global float *restrict sorted_positions,
-                            __global float *restrict sorted_normals)
+                            const int buckets, const int n, const int range, __global int *restrict order)
 {
     const int r = get_global_id(0);
     __global int *restrict slot = counts + (size_t)r * buckets;
@@ -320,10 +376,6 @@ __kernel void query_scatter(__global int *restrict keys, __global int *restrict 
         const int s = slot[keys[i]]++;
         order[s] = i;
         keys[i] = s;
-        for (int k = 0; k < 3; ++k) {
-            sorted_positions[3 * s + k] = positions[3 * i + k];
-            sorted_normals[3 * s + k] = normals[3 * i + k];
-        }
     }
 }
 

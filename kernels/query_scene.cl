@@ -7,9 +7,9 @@
  * direct_exact: 1 = add direct light at the point (the records must then be the indirect layer);
  * seed: of the light samples, counter-based on (seed, point, sample); then the material buffers
  * (MAT_PARAMS, kernels/material.h): leak rays and shadow rays skip alpha holes. Points are
- * read in visiting order (slot) when use_order, sorted as kernels/query.cl does, and each result
- * goes to out[slot] as there (kernels/query.cl's query_gather puts it back at the point's own
- * index); order[slot], that index, seeds the point's samples.
+ * visited in kernels/query.cl's order when use_order: slot s is point order[s], read there, and
+ * its result goes to out[s] as in kernels/query.cl (whose query_gather puts it back at the
+ * point's own index); that index also seeds the point's samples.
  */
 #include "direct.h"
 #include "leak.h"
@@ -41,10 +41,10 @@ __kernel void query_scene(__global const volume_record_t *restrict records,
         return;
     const int i = use_order ? order[slot] : slot;   /* the point's own index: its samples' seed */
     float u[3], pt[3];
-    if (!query_point(positions, normals, slot, normal_offset, u, pt))
+    if (!query_point(positions, normals, i, normal_offset, u, pt))
         atomic_inc(outside + 1);
     const float ux = u[0], uy = u[1], uz = u[2], px = pt[0], py = pt[1], pz = pt[2];
-    const float sx = positions[3 * slot], sy = positions[3 * slot + 1], sz = positions[3 * slot + 2];
+    const float sx = positions[3 * i], sy = positions[3 * i + 1], sz = positions[3 * i + 2];
     const volume_grid g = {lx, ly, lz, hx, hy, hz, nx, ny, nz};
     volume_cell cell;
     if (volume_locate(g, px, py, pz, &cell))

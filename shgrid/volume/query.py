@@ -30,7 +30,7 @@ from . import query_scene, record
 from .options import LEAK_MODES, QueryOptions
 
 QUERY_CHUNK = 1 << 20  # points per chunk: launch, reordering and streaming unit; bounded memory for any N
-QUERY_POINTS_PER_ITEM = 16  # consecutive points per work-item of kernels/query.cl (8: -20 %, 32, 64: no gain)
+QUERY_POINTS_PER_ITEM = 16  # consecutive points per work-item of kernels/query.cl, a multiple of its 16-point blocks (32, 64: no gain seen)
 BUCKET_POINTS = 1024  # reordering: buckets are made coarse enough for about this many points each, on average
 BUCKET_RANGES = 32  # reordering: ranges of consecutive points counted and scattered in parallel
 COHERENT_RUN = 8  # reordering: a chunk whose points come in runs of this many in a bucket on average is left as is
@@ -256,9 +256,8 @@ class KernelQuery:
             self.counts = np.empty((BUCKET_RANGES, buckets), np.int32)
             self.keys = np.empty(chunk, np.int32)
             self.order = np.empty(chunk, np.int32)
-            # positions, normals and then results in visiting order
-            self.sorted = np.empty((3, chunk, 3), np.float32)
-            self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, *self.sorted)]
+            self.sorted = np.empty((chunk, 3), np.float32)  # results in visiting order
+            self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, self.sorted)]
             self.order_kernels = [cl.kernel("query.cl", name, query_defines())
                                   for name in ("query_buckets", "query_offsets", "query_scatter", "query_gather")]
         dummy = cl.to_device(np.zeros(1, np.int32))
@@ -297,10 +296,9 @@ class KernelQuery:
         dst = cl.to_device(dst_host, write=True)
         pbuf, nbuf = cl.to_device(pos), cl.to_device(nor)
         use_order = self.reorder and m > 1 and not self.in_runs(pos)
-        if use_order:  # the kernel reads the points sorted and writes the results in that order
-            self.visit_order(pbuf, nbuf, m)
-            pbuf, nbuf = self.bufs[3], self.bufs[4]
-        args = dataclasses.replace(self.base, positions=pbuf, normals=nbuf, out=self.bufs[5] if use_order else dst,
+        if use_order:  # the kernel reads the points in visiting order and writes the results in that order
+            self.visit_order(pbuf, m)
+        args = dataclasses.replace(self.base, positions=pbuf, normals=nbuf, out=self.bufs[3] if use_order else dst,
                                    use_order=use_order, n=m)
         self.kern.set_args(*args.values(), *self.scene_args)
         local = (64,) if cl.is_cpu() and not self.use_scene else ((1,) if cl.is_cpu() else None)
@@ -308,7 +306,7 @@ class KernelQuery:
         cl.run(self.kern, self.queue, launch_size(m, per_item, local), local)
         if use_order:  # each result back at its point's index
             gather = self.order_kernels[3]
-            gather.set_args(self.bufs[1], self.bufs[5], dst, np.int32(m))
+            gather.set_args(self.bufs[1], self.bufs[3], dst, np.int32(m))
             local = (64,) if cl.is_cpu() else None
             cl.run(gather, self.queue, launch_size(m, QUERY_POINTS_PER_ITEM, local), local)
         cl.read_back(self.queue, dst, dst_host)
@@ -328,11 +326,10 @@ class KernelQuery:
         changes = int(np.count_nonzero(keys[:len(first)] != keys[len(first):]))
         return changes * COHERENT_RUN <= len(first)
 
-    def visit_order(self, positions_buf, normals_buf, m: int) -> None:
-        """Enqueue the counting sort of kernels/query.cl that fills ``self.order`` for m points,
-        ``self.keys`` with its inverse (each point's slot) and ``self.sorted`` with their positions
-        and normals in that order."""
-        counts, keys, order, spos, snor, _ = self.bufs
+    def visit_order(self, positions_buf, m: int) -> None:
+        """Enqueue the counting sort of kernels/query.cl that fills ``self.order`` for m points
+        and ``self.keys`` with its inverse (each point's slot)."""
+        counts, keys, order, _ = self.bufs
         buckets_k, offsets_k, scatter_k, _ = self.order_kernels
         nb = math.prod(self.bucket_dims)
         ranges = BUCKET_RANGES
@@ -342,8 +339,7 @@ class KernelQuery:
         cl.run(buckets_k, self.queue, (ranges,), (1,))
         offsets_k.set_args(counts, np.int32(nb), np.int32(ranges))
         cl.run(offsets_k, self.queue, (1,), (1,))
-        scatter_k.set_args(keys, counts, np.int32(nb), np.int32(m), np.int32(span), positions_buf, normals_buf,
-                           order, spos, snor)
+        scatter_k.set_args(keys, counts, np.int32(nb), np.int32(m), np.int32(span), order)
         cl.run(scatter_k, self.queue, (ranges,), (1,))
 
 
@@ -355,6 +351,6 @@ def query_order(volume, positions, chunk: int | None = None) -> np.ndarray:
     k = KernelQuery(volume, QueryOptions(leak="none").resolve(volume), True, chunk or max(m, 1))
     if m < 2:
         return np.arange(m, dtype=np.int32)
-    k.visit_order(cl.to_device(p), cl.to_device(np.zeros_like(p)), m)
+    k.visit_order(cl.to_device(p), m)
     cl.read_back(k.queue, k.bufs[2], k.order)
     return k.order[:m].copy()
