@@ -43,7 +43,11 @@
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM must be a multiple of 16"
 #endif
 
-#ifdef VOLUME_RECORD_HALF
+#if defined(VOLUME_RECORD_HALF) && defined(__clang__) && defined(__AVX512F__)
+/* 16 halves converted in one instruction (vload_half16 takes two of 8 and a shuffle) */
+#define QUERY_HALF16(h) __builtin_ia32_vcvtph2ps512_mask((h), (float16)0.0f, (ushort)0xffff, 4)
+#define QUERY_LOAD16(rec) QUERY_HALF16(*(__global const short16 *)(rec))
+#elif defined(VOLUME_RECORD_HALF)
 #define QUERY_LOAD16(rec) vload_half16(0, (rec))
 #else
 #define QUERY_LOAD16(rec) (*(__global const float16 *)(rec))
@@ -94,6 +98,11 @@ inline float16 query_validity(__global const volume_record_t *restrict records, 
 #if defined(__clang__) && defined(__AVX512F__) && !defined(VOLUME_RECORD_HALF)
     return __builtin_ia32_gathersiv16sf((float16)0.0f, records + VOLUME_RECORD_TAIL + 3,
                                         idx * VOLUME_RECORD, (ushort)0xffff, 4);
+#elif defined(__clang__) && defined(__AVX512F__)
+    /* the pair of halves (R8 or B8 and the validity) as one int, the validity its upper half */
+    const int16 pair = __builtin_ia32_gathersiv16si((int16)0, (__global const int *)(records + VOLUME_RECORD_TAIL + 2),
+                                                    idx * VOLUME_RECORD, (ushort)0xffff, 2);
+    return QUERY_HALF16(__builtin_convertvector(pair >> 16, short16));
 #else
     int ii[QUERY_LANES];
     float v[QUERY_LANES];
