@@ -35,7 +35,8 @@ typedef float volume_record_t;
 #define VS_LOAD4(rec, off) (*(__global const float4 *)((rec) + (off)))
 #endif
 /* How volume_locate and volume_blend_cell are declared: plain inline by default (the compiler
- * decides); kernels/query.cl defines VS_INLINE to force them inline (its note says why). */
+ * decides); an includer may define VS_INLINE first to force them inline (kernels/query.cl once
+ * did; its 16-point query has its own blend now). */
 #ifndef VS_INLINE
 #define VS_INLINE inline
 #endif
