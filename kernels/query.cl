@@ -43,7 +43,18 @@
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM must be a multiple of 16"
 #endif
 
-#if defined(VOLUME_RECORD_HALF) && defined(__clang__) && defined(__AVX512F__)
+#ifndef QUERY_PORTABLE
+#error "kernels/query.cl: QUERY_PORTABLE missing: build through shgrid.core.cl (shgrid.volume.query.query_defines)"
+#endif
+/* x86 AVX-512 builtins where the compiler offers them, else portable OpenCL C (what other devices
+ * compile; QUERY_PORTABLE=1 forces it, so that the tests run it on this one too). */
+#if defined(__clang__) && defined(__AVX512F__) && !QUERY_PORTABLE
+#define QUERY_AVX512 1
+#else
+#define QUERY_AVX512 0
+#endif
+
+#if defined(VOLUME_RECORD_HALF) && QUERY_AVX512
 /* 16 halves converted in one instruction (vload_half16 takes two of 8 and a shuffle) */
 #define QUERY_HALF16(h) __builtin_ia32_vcvtph2ps512_mask((h), (float16)0.0f, (ushort)0xffff, 4)
 #define QUERY_LOAD16(rec) QUERY_HALF16(*(__global const short16 *)(rec))
@@ -62,17 +73,17 @@
 #define QUERY_TO_INT(v) convert_int16_rtz(v)
 #define QUERY_TO_FLOAT(v) convert_float16(v)
 #endif
-#if defined(__clang__) && defined(__AVX512F__)
+#if QUERY_AVX512
 #define QUERY_SQRT(v) __builtin_ia32_sqrtps512((v), 4)
 #else
 #define QUERY_SQRT(v) sqrt(v)
 #endif
 
 /* 16 floats p[idx[j]] (idx: offsets in floats), 16 consecutive ints, a prefetch */
-#if defined(__clang__) && defined(__AVX512F__)
+#if QUERY_AVX512
 #define QUERY_GATHER(p, idx) __builtin_ia32_gathersiv16sf((float16)0.0f, (p), (idx), (ushort)0xffff, 4)
 #else
-inline float16 query_gather(__global const float *restrict p, int16 idx)
+inline float16 query_gather16(__global const float *restrict p, int16 idx)
 {
     int ii[QUERY_LANES];
     float v[QUERY_LANES];
@@ -81,7 +92,7 @@ inline float16 query_gather(__global const float *restrict p, int16 idx)
         v[j] = p[ii[j]];
     return *(float16 *)v;
 }
-#define QUERY_GATHER(p, idx) query_gather((p), (idx))
+#define QUERY_GATHER(p, idx) query_gather16((p), (idx))
 #endif
 #ifdef __clang__
 typedef int int16u __attribute__((ext_vector_type(16), aligned(4)));
@@ -95,10 +106,10 @@ typedef int int16u __attribute__((ext_vector_type(16), aligned(4)));
 /* The validity of probes idx (16 lanes; live: the lanes in use, the others read probe 0). */
 inline float16 query_validity(__global const volume_record_t *restrict records, int16 idx)
 {
-#if defined(__clang__) && defined(__AVX512F__) && !defined(VOLUME_RECORD_HALF)
+#if QUERY_AVX512 && !defined(VOLUME_RECORD_HALF)
     return __builtin_ia32_gathersiv16sf((float16)0.0f, records + VOLUME_RECORD_TAIL + 3,
                                         idx * VOLUME_RECORD, (ushort)0xffff, 4);
-#elif defined(__clang__) && defined(__AVX512F__)
+#elif QUERY_AVX512
     /* the pair of halves (R8 or B8 and the validity) as one int, the validity its upper half */
     const int16 pair = __builtin_ia32_gathersiv16si((int16)0, (__global const int *)(records + VOLUME_RECORD_TAIL + 2),
                                                     idx * VOLUME_RECORD, (ushort)0xffff, 2);

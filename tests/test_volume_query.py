@@ -396,3 +396,32 @@ def test_points_that_come_in_runs_are_not_sorted(rng, monkeypatch):
         assert k.in_runs(points) is runs
         np.testing.assert_array_equal(vol.irradiance(points, n[:len(points)]),
                                       vol.irradiance(points, n[:len(points)], reorder=False))
+
+
+@pytest.mark.parametrize("leak", ["none", "validity", "visibility"])
+@pytest.mark.parametrize("half", [False, True])
+def test_portable_kernel_matches_the_reference(leak, half, rng, monkeypatch):
+    # kernels/query.cl's portable OpenCL C (what devices without AVX-512 compile) against the
+    # float64 mirror and against the AVX-512 path this machine takes, reordered and not, with a
+    # partial last block and bad points counted the same.
+    import shgrid.volume.query as query_mod
+
+    vis = rng.uniform(0.5, 2.0, (3, 4, 5, 16, 2))
+    vol = random_volume(rng, visibility=vis)
+    p, n = random_points(rng, vol, 3001)
+    p[5], n[9] = np.nan, 0.0
+    ok = np.isfinite(p).all(axis=1) & (np.abs(n).sum(axis=1) > 0)
+    kw = dict(leak=leak, half=half, return_outside=True)
+    fast, fo = vol.irradiance(p[ok], n[ok], **kw)
+    monkeypatch.setattr(query_mod, "QUERY_PORTABLE", True)
+    assert query_mod.query_defines(half)["QUERY_PORTABLE"] == 1
+    slow, so = vol.irradiance(p[ok], n[ok], **kw)
+    plain, po = vol.irradiance(p[ok], n[ok], reorder=False, **kw)
+    mirror, _ = vol.irradiance(p[ok], n[ok], reference=True, **kw)
+    assert fo == so == po > 0
+    np.testing.assert_array_equal(slow, plain)
+    assert_matches_reference(vol, slow, fast, p[ok], n[ok], f"portable vs AVX-512, {leak}")
+    if not half:
+        assert_matches_reference(vol, slow, mirror, p[ok], n[ok], f"portable {leak}")
+    with pytest.raises(ShgridError, match="position at row 5 is not finite"):
+        vol.irradiance(p, n, leak=leak, half=half)

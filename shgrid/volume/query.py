@@ -30,6 +30,7 @@ from . import query_scene, record
 from .options import LEAK_MODES, QueryOptions
 
 QUERY_CHUNK = 1 << 20  # points per chunk: launch, reordering and streaming unit; bounded memory for any N
+QUERY_PORTABLE = False  # True: kernels/query.cl without its x86 AVX-512 builtins (other devices' path; the tests run it)
 QUERY_POINTS_PER_ITEM = 16  # consecutive points per work-item of kernels/query.cl, a multiple of its 16-point blocks (32, 64: no gain seen)
 BUCKET_POINTS = 1024  # reordering: buckets are made coarse enough for about this many points each, on average
 BUCKET_RANGES = 32  # reordering: ranges of consecutive points counted and scattered in parallel
@@ -86,7 +87,8 @@ def launch_size(count: int, per_item: int, local) -> tuple[int]:
 
 def query_defines(half: bool = False) -> dict:
     """The ``-D`` constants of kernels/query.cl (``half``: float16 probe records)."""
-    return {**sh.kernel_defines(), **record.kernel_defines(half), "QUERY_POINTS_PER_ITEM": QUERY_POINTS_PER_ITEM}
+    return {**sh.kernel_defines(), **record.kernel_defines(half), "QUERY_POINTS_PER_ITEM": QUERY_POINTS_PER_ITEM,
+            "QUERY_PORTABLE": int(QUERY_PORTABLE)}
 
 
 def bucket_layout(grid: Grid, count: int) -> tuple[int, tuple[int, int, int]]:
