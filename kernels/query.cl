@@ -39,6 +39,7 @@
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM missing: build through shgrid.core.cl (shgrid.volume.query.query_defines)"
 #endif
 #define QUERY_LANES 16
+#define QUERY_POINT_RECORD 8   /* a point in visiting order: x y z nx ny nz, its index (int bits), 0 */
 #if QUERY_POINTS_PER_ITEM % QUERY_LANES
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM must be a multiple of 16"
 #endif
@@ -168,15 +169,10 @@ __kernel void query(__global const volume_record_t *restrict records,
     for (int b0 = i0; b0 < i1; b0 += QUERY_LANES) {
         const int count = VS_MINI(QUERY_LANES, i1 - b0);
         float16 px, py, pz, ux, uy, uz;
-        if (use_order && count == QUERY_LANES) {
-            const int16 idx = 3 * QUERY_LOADI16(order + b0);
+        if (use_order) {   /* the sorted records (query_scatter); a partial block repeats its last */
+            const int16 idx = QUERY_POINT_RECORD * (b0 + QUERY_MIN(lane, count - 1));
             px = QUERY_GATHER(positions, idx); py = QUERY_GATHER(positions + 1, idx); pz = QUERY_GATHER(positions + 2, idx);
-            ux = QUERY_GATHER(normals, idx); uy = QUERY_GATHER(normals + 1, idx); uz = QUERY_GATHER(normals + 2, idx);
-            /* the next block's points, while this one is blended */
-            for (int j = b0 + QUERY_LANES; j < VS_MINI(b0 + 2 * QUERY_LANES, n); ++j) {
-                QUERY_PREFETCH(positions + 3 * order[j]);
-                QUERY_PREFETCH(normals + 3 * order[j]);
-            }
+            ux = QUERY_GATHER(positions + 3, idx); uy = QUERY_GATHER(positions + 4, idx); uz = QUERY_GATHER(positions + 5, idx);
         } else if (count == QUERY_LANES) {
             float16 ch[3];
             deinterleave16(positions + 3 * b0, ch);
@@ -186,7 +182,7 @@ __kernel void query(__global const volume_record_t *restrict records,
         } else {   /* the last, partial block: its free lanes repeat its last point */
             float t[6][QUERY_LANES];
             for (int j = 0; j < QUERY_LANES; ++j) {
-                const int slot = b0 + VS_MINI(j, count - 1), i = use_order ? order[slot] : slot;
+                const int i = b0 + VS_MINI(j, count - 1);
                 for (int k = 0; k < 3; ++k) {
                     t[k][j] = positions[3 * i + k];
                     t[3 + k][j] = normals[3 * i + k];
@@ -387,14 +383,20 @@ __kernel void query_offsets(__global int *restrict counts, const int buckets, co
 }
 
 __kernel void query_scatter(__global int *restrict keys, __global int *restrict counts,
-                            const int buckets, const int n, const int range, __global int *restrict order)
+                            const int buckets, const int n, const int range,
+                            __global const float *restrict positions, __global const float *restrict normals,
+                            __global float *restrict points, __global int *restrict order, const int with_order)
 {
     const int r = get_global_id(0);
     __global int *restrict slot = counts + (size_t)r * buckets;
     const int i1 = VS_MINI(r * range + range, n);
     for (int i = r * range; i < i1; ++i) {
         const int s = slot[keys[i]]++;
-        order[s] = i;
+        const float8 rec = (float8)(positions[3 * i], positions[3 * i + 1], positions[3 * i + 2],
+                                    normals[3 * i], normals[3 * i + 1], normals[3 * i + 2], as_float(i), 0.0f);
+        vstore8(rec, s, points);
+        if (with_order)
+            order[s] = i;
         keys[i] = s;
     }
 }

@@ -259,7 +259,9 @@ class KernelQuery:
             self.keys = np.empty(chunk, np.int32)
             self.order = np.empty(chunk, np.int32)
             self.sorted = np.empty((chunk, 3), np.float32)  # results in visiting order
-            self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, self.sorted)]
+            self.points = cl.aligned_empty((chunk, 8))  # the points in visiting order, one record each
+            self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, self.sorted,
+                                                                  self.points)]
             self.order_kernels = [cl.kernel("query.cl", name, query_defines())
                                   for name in ("query_buckets", "query_offsets", "query_scatter", "query_gather")]
         dummy = cl.to_device(np.zeros(1, np.int32))
@@ -299,7 +301,9 @@ class KernelQuery:
         pbuf, nbuf = cl.to_device(pos), cl.to_device(nor)
         use_order = self.reorder and m > 1 and not self.in_runs(pos)
         if use_order:  # the kernel reads the points in visiting order and writes the results in that order
-            self.visit_order(pbuf, m)
+            self.visit_order(pbuf, nbuf, m, with_order=self.use_scene)
+            if not self.use_scene:  # query.cl reads the sorted records, query_scene.cl through order
+                pbuf = nbuf = self.bufs[4]
         args = dataclasses.replace(self.base, positions=pbuf, normals=nbuf, out=self.bufs[3] if use_order else dst,
                                    use_order=use_order, n=m)
         self.kern.set_args(*args.values(), *self.scene_args)
@@ -328,10 +332,12 @@ class KernelQuery:
         changes = int(np.count_nonzero(keys[:len(first)] != keys[len(first):]))
         return changes * COHERENT_RUN <= len(first)
 
-    def visit_order(self, positions_buf, m: int) -> None:
-        """Enqueue the counting sort of kernels/query.cl that fills ``self.order`` for m points
-        and ``self.keys`` with its inverse (each point's slot)."""
-        counts, keys, order, _ = self.bufs
+    def visit_order(self, positions_buf, normals_buf, m: int, with_order: bool = True) -> None:
+        """Enqueue the counting sort of kernels/query.cl for m points: ``self.points`` gets their
+        records in visiting order (what query.cl reads), ``self.keys`` each point's slot (what
+        query_gather reads) and, ``with_order``, ``self.order`` the point of each slot (what
+        query_scene.cl reads)."""
+        counts, keys, order, _, points = self.bufs
         buckets_k, offsets_k, scatter_k, _ = self.order_kernels
         nb = math.prod(self.bucket_dims)
         ranges = BUCKET_RANGES
@@ -341,7 +347,8 @@ class KernelQuery:
         cl.run(buckets_k, self.queue, (ranges,), (1,))
         offsets_k.set_args(counts, np.int32(nb), np.int32(ranges))
         cl.run(offsets_k, self.queue, (1,), (1,))
-        scatter_k.set_args(keys, counts, np.int32(nb), np.int32(m), np.int32(span), order)
+        scatter_k.set_args(keys, counts, np.int32(nb), np.int32(m), np.int32(span), positions_buf, normals_buf,
+                           points, order, np.int32(bool(with_order)))
         cl.run(scatter_k, self.queue, (ranges,), (1,))
 
 
@@ -353,6 +360,7 @@ def query_order(volume, positions, chunk: int | None = None) -> np.ndarray:
     k = KernelQuery(volume, QueryOptions(leak="none").resolve(volume), True, chunk or max(m, 1))
     if m < 2:
         return np.arange(m, dtype=np.int32)
-    k.visit_order(cl.to_device(p), m)
+    buf = cl.to_device(p)
+    k.visit_order(buf, buf, m)
     cl.read_back(k.queue, k.bufs[2], k.order)
     return k.order[:m].copy()
