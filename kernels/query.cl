@@ -129,6 +129,35 @@ inline float16 query_validity(__global const volume_record_t *restrict records, 
 #endif
 }
 
+/* 16 x 16 transpose in place (m[k] lane j <- m[j] lane k): four steps, each swapping one bit of
+ * the row with the same bit of the lane, one two-source shuffle a row. */
+#ifdef __clang__
+#define QUERY_SHUFFLE2(a, b, ...) __builtin_shufflevector((a), (b), __VA_ARGS__)
+#else
+#define QUERY_SHUFFLE2(a, b, ...) shuffle2((a), (b), (uint16)(__VA_ARGS__))
+#endif
+#define QUERY_T8_LO(a, b) QUERY_SHUFFLE2(a, b, 0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23)
+#define QUERY_T8_HI(a, b) QUERY_SHUFFLE2(a, b, 8, 9, 10, 11, 12, 13, 14, 15, 24, 25, 26, 27, 28, 29, 30, 31)
+#define QUERY_T4_LO(a, b) QUERY_SHUFFLE2(a, b, 0, 1, 2, 3, 16, 17, 18, 19, 8, 9, 10, 11, 24, 25, 26, 27)
+#define QUERY_T4_HI(a, b) QUERY_SHUFFLE2(a, b, 4, 5, 6, 7, 20, 21, 22, 23, 12, 13, 14, 15, 28, 29, 30, 31)
+#define QUERY_T2_LO(a, b) QUERY_SHUFFLE2(a, b, 0, 1, 16, 17, 4, 5, 20, 21, 8, 9, 24, 25, 12, 13, 28, 29)
+#define QUERY_T2_HI(a, b) QUERY_SHUFFLE2(a, b, 2, 3, 18, 19, 6, 7, 22, 23, 10, 11, 26, 27, 14, 15, 30, 31)
+#define QUERY_T1_LO(a, b) QUERY_SHUFFLE2(a, b, 0, 16, 2, 18, 4, 20, 6, 22, 8, 24, 10, 26, 12, 28, 14, 30)
+#define QUERY_T1_HI(a, b) QUERY_SHUFFLE2(a, b, 1, 17, 3, 19, 5, 21, 7, 23, 9, 25, 11, 27, 13, 29, 15, 31)
+#define QUERY_TSTEP(m, bit, LO, HI)                                                    \
+    _Pragma("unroll") for (int j = 0; j < QUERY_LANES; ++j) if (!(j & (bit))) {         \
+        const float16 a_ = m[j], b_ = m[j | (bit)];                                     \
+        m[j] = LO(a_, b_);                                                              \
+        m[j | (bit)] = HI(a_, b_);                                                      \
+    }
+inline void query_transpose16(float16 *m)
+{
+    QUERY_TSTEP(m, 8, QUERY_T8_LO, QUERY_T8_HI)
+    QUERY_TSTEP(m, 4, QUERY_T4_LO, QUERY_T4_HI)
+    QUERY_TSTEP(m, 2, QUERY_T2_LO, QUERY_T2_HI)
+    QUERY_TSTEP(m, 1, QUERY_T1_LO, QUERY_T1_HI)
+}
+
 #define QUERY_CLAMP(x, a, b) (!((x) >= (a)) ? (float16)(a) : ((x) > (b) ? (float16)(b) : (x)))
 #define QUERY_MIN(a, b) ((a) < (b) ? (a) : (b))
 
@@ -214,7 +243,8 @@ __kernel void query(__global const volume_record_t *restrict records,
         const float16 wxy[4] = {ex * ey, fx * ey, ex * fy, fx * fy};
         /* per point, lane j of each: the base probe, the 8 weights, the probe for no weight, y_k */
         int bases[QUERY_LANES], fallback[QUERY_LANES];
-        float w[8][QUERY_LANES], y[9][QUERY_LANES];
+        float w[8][QUERY_LANES];
+        float16 rows_lo[QUERY_LANES], rows_hi[QUERY_LANES];
         *(int16 *)bases = base;
         #pragma unroll
         for (int c = 0; c < 8; ++c) {
@@ -252,17 +282,8 @@ __kernel void query(__global const volume_record_t *restrict records,
         const int16 rx = QUERY_MIN(QUERY_TO_INT(gx + 0.5f), nx - 1), ry = QUERY_MIN(QUERY_TO_INT(gy + 0.5f), ny - 1);
         const int16 rz = QUERY_MIN(QUERY_TO_INT(gz + 0.5f), nz - 1);
         *(int16 *)fallback = any ? -1 : rx + nx * (ry + ny * rz);
-        *(float16 *)y[0] = k0;
-        *(float16 *)y[1] = k1 * uy;
-        *(float16 *)y[2] = k1 * uz;
-        *(float16 *)y[3] = k1 * ux;
-        *(float16 *)y[4] = k2 * (ux * uy);
-        *(float16 *)y[5] = k2 * (uy * uz);
-        *(float16 *)y[6] = k6 * (uz * uz) + d6;
-        *(float16 *)y[7] = k2 * (ux * uz);
-        *(float16 *)y[8] = k8 * (ux * ux - uy * uy);
-        /* point by point: the blend and the polynomial */
-        for (int j = 0; j < count; ++j) {
+        /* point by point: the blend of the 8 records, kept as the block's rows */
+        for (int j = 0; j < QUERY_LANES; ++j) {
             float16 lo, hi;   /* lo: R0..7 G0..7; hi: B0..7, R8 G8 B8, validity, padding */
             if (fallback[j] < 0) {
                 __global const volume_record_t *r = records + (size_t)bases[j] * VOLUME_RECORD;
@@ -286,16 +307,40 @@ __kernel void query(__global const volume_record_t *restrict records,
                 lo = QUERY_LOAD16(r);
                 hi = QUERY_LOAD16(r + 16);
             }
-            const float8 yk = (float8)(y[0][j], y[1][j], y[2][j], y[3][j], y[4][j], y[5][j], y[6][j], y[7][j]);
-            const float y8 = y[8][j];
-            const float16 p0 = lo * (float16)(yk, yk);
-            const float16 p1 = hi * (float16)(yk, y8, y8, y8, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f);
-            /* groups of 4: R, G, B partial sums and (R8 y8, G8 y8, B8 y8, 0) */
-            const float16 q = (float16)(p0.s0123, p0.s89ab, p1.s0123, p1.s89ab)
-                            + (float16)(p0.s4567, p0.scdef, p1.s4567, p1.scdef);
-            float16 s = q + q.s1032547698badcfe;
-            s = s + s.s23016745ab89efcd;
-            query_store(out, b0 + j, s.s048 + q.scde, clamp_negative);
+            rows_lo[j] = lo;
+            rows_hi[j] = hi;
+        }
+        /* the polynomial, 16 points across the lanes: the rows transposed into coefficients */
+        const float16 y[9] = {k0, k1 * uy, k1 * uz, k1 * ux, k2 * (ux * uy), k2 * (uy * uz),
+                              k6 * (uz * uz) + d6, k2 * (ux * uz), k8 * (ux * ux - uy * uy)};
+        query_transpose16(rows_lo);
+        float16 er = y[0] * rows_lo[0], eg = y[0] * rows_lo[8];
+        #pragma unroll
+        for (int k = 1; k < 8; ++k) {
+            er += y[k] * rows_lo[k];
+            eg += y[k] * rows_lo[8 + k];
+        }
+        query_transpose16(rows_hi);
+        float16 eb = y[0] * rows_hi[0];
+        #pragma unroll
+        for (int k = 1; k < 8; ++k)
+            eb += y[k] * rows_hi[k];
+        er += y[8] * rows_hi[8];
+        eg += y[8] * rows_hi[9];
+        eb += y[8] * rows_hi[10];
+        if (clamp_negative) {
+            er = er > 0.0f ? er : 0.0f;
+            eg = eg > 0.0f ? eg : 0.0f;
+            eb = eb > 0.0f ? eb : 0.0f;
+        }
+        if (count == QUERY_LANES) {
+            interleave16(out + 3 * b0, er, eg, eb);
+        } else {
+            float e[3][QUERY_LANES];
+            *(float16 *)e[0] = er; *(float16 *)e[1] = eg; *(float16 *)e[2] = eb;
+            for (int j = 0; j < count; ++j)
+                for (int c = 0; c < 3; ++c)
+                    out[3 * (b0 + j) + c] = e[c][j];
         }
     }
     int o[QUERY_LANES], b[QUERY_LANES], so = 0, sb = 0;

@@ -51,6 +51,26 @@ inline void deinterleave16(__global const float *p, float16 *ch)
                       b.sa, b.sd, c.s0, c.s3, c.s6, c.s9, c.sc, c.sf);
 }
 
+/* R, G, B vectors -> 16 interleaved RGB texels (48 floats), the inverse of deinterleave16. */
+inline void interleave16(__global float *p, float16 r, float16 g, float16 b)
+{
+    const float16 o0 = (float16)(r.s0, g.s0, b.s0, r.s1, g.s1, b.s1, r.s2, g.s2,
+                                 b.s2, r.s3, g.s3, b.s3, r.s4, g.s4, b.s4, r.s5);
+    const float16 o1 = (float16)(g.s5, b.s5, r.s6, g.s6, b.s6, r.s7, g.s7, b.s7,
+                                 r.s8, g.s8, b.s8, r.s9, g.s9, b.s9, r.sa, g.sa);
+    const float16 o2 = (float16)(b.sa, r.sb, g.sb, b.sb, r.sc, g.sc, b.sc, r.sd,
+                                 g.sd, b.sd, r.se, g.se, b.se, r.sf, g.sf, b.sf);
+#ifdef __clang__
+    *(__global float16u *)p = o0;
+    *(__global float16u *)(p + 16) = o1;
+    *(__global float16u *)(p + 32) = o2;
+#else
+    vstore16(o0, 0, p);
+    vstore16(o1, 1, p);
+    vstore16(o2, 2, p);
+#endif
+}
+
 #define PI_F 3.14159265358979f
 
 /* min, max and |x| as operators: PoCL's library keeps fmin/fmax/fabs out of line (a call each). */
