@@ -39,6 +39,9 @@
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM missing: build through shgrid.core.cl (shgrid.volume.query.query_defines)"
 #endif
 #define QUERY_LANES 16
+#ifndef QUERY_SCATTER_AHEAD
+#define QUERY_SCATTER_AHEAD 16   /* points: how far query_scatter fetches ahead the lines it will write */
+#endif
 #define QUERY_POINT_RECORD 8   /* a point in visiting order: x y z nx ny nz, its index (int bits), 0 */
 #if QUERY_POINTS_PER_ITEM % QUERY_LANES
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM must be a multiple of 16"
@@ -98,10 +101,10 @@ inline float16 query_gather16(__global const float *restrict p, int16 idx)
 #ifdef __clang__
 typedef int int16u __attribute__((ext_vector_type(16), aligned(4)));
 #define QUERY_LOADI16(p) (*(__global const int16u *)(p))
-#define QUERY_PREFETCH(p) __builtin_prefetch((p))
+#define QUERY_PREFETCHW(p) __builtin_prefetch((p), 1)
 #else
 #define QUERY_LOADI16(p) vload16(0, (p))
-#define QUERY_PREFETCH(p) prefetch((p), 1)
+#define QUERY_PREFETCHW(p) prefetch((p), 1)
 #endif
 
 /* The validity of probes idx (16 lanes; live: the lanes in use, the others read probe 0). */
@@ -436,6 +439,10 @@ __kernel void query_scatter(__global int *restrict keys, __global int *restrict 
     __global int *restrict slot = counts + (size_t)r * buckets;
     const int i1 = VS_MINI(r * range + range, n);
     for (int i = r * range; i < i1; ++i) {
+        /* the line that point i + QUERY_SCATTER_AHEAD will most likely write, fetched for writing:
+         * random stores otherwise wait in the store buffer for their line, one at a time */
+        if (i + QUERY_SCATTER_AHEAD < i1)
+            QUERY_PREFETCHW(points + (size_t)QUERY_POINT_RECORD * slot[keys[i + QUERY_SCATTER_AHEAD]]);
         const int s = slot[keys[i]]++;
         const float8 rec = (float8)(positions[3 * i], positions[3 * i + 1], positions[3 * i + 2],
                                     normals[3 * i], normals[3 * i + 1], normals[3 * i + 2], as_float(i), 0.0f);
