@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
+import weakref
 
 import numpy as np
 
@@ -235,6 +237,37 @@ class ReferenceQuery:
         return outside
 
 
+class Scratch:
+    """The reordering's arrays for chunks of up to ``chunk`` points in ``buckets`` buckets, and their
+    buffers: counts (BUCKET_RANGES, buckets), keys, order (chunk,) int32, the results in visiting
+    order (chunk, 3) and the points in visiting order (chunk, 8) float32."""
+
+    def __init__(self, chunk: int, buckets: int):
+        self.key = (chunk, buckets)
+        self.arrays = (np.empty((BUCKET_RANGES, buckets), np.int32), np.empty(chunk, np.int32),
+                       np.empty(chunk, np.int32), np.empty((chunk, 3), np.float32), cl.aligned_empty((chunk, 8)))
+        self.bufs = [cl.to_device(a, write=True) for a in self.arrays]
+
+
+_IDLE_SCRATCH: list = []  # at most one Scratch no KernelQuery holds, for the next of the same size
+_SCRATCH_LOCK = threading.Lock()
+
+
+def take_scratch(chunk: int, buckets: int) -> Scratch:
+    """A :class:`Scratch` of that size for one KernelQuery alone: the idle one where it fits (a new
+    one's memory is first touched in the call, about 20 ms a million points here), else a new one."""
+    with _SCRATCH_LOCK:
+        if _IDLE_SCRATCH and _IDLE_SCRATCH[0].key == (chunk, buckets):
+            return _IDLE_SCRATCH.pop()
+    return Scratch(chunk, buckets)
+
+
+def give_back_scratch(scratch: Scratch) -> None:
+    """Keep ``scratch`` (no longer used) as the idle one, in place of any other."""
+    with _SCRATCH_LOCK:
+        _IDLE_SCRATCH[:] = [scratch]
+
+
 class KernelQuery:
     """The kernels on one chunk at a time, for resolved options (:meth:`QueryOptions.resolve`): the
     volume's buffers made and the kernels built once, the reordering's arrays sized for ``chunk``."""
@@ -255,13 +288,10 @@ class KernelQuery:
         if self.reorder:
             self.edge, self.bucket_dims = bucket_layout(volume.grid, chunk)
             buckets = math.prod(self.bucket_dims)
-            self.counts = np.empty((BUCKET_RANGES, buckets), np.int32)
-            self.keys = np.empty(chunk, np.int32)
-            self.order = np.empty(chunk, np.int32)
-            self.sorted = np.empty((chunk, 3), np.float32)  # results in visiting order
-            self.points = cl.aligned_empty((chunk, 8))  # the points in visiting order, one record each
-            self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, self.sorted,
-                                                                  self.points)]
+            scratch = take_scratch(chunk, buckets)
+            weakref.finalize(self, give_back_scratch, scratch)
+            self.counts, self.keys, self.order, self.sorted, self.points = scratch.arrays
+            self.bufs = scratch.bufs
             self.order_kernels = [cl.kernel("query.cl", name, query_defines())
                                   for name in ("query_buckets", "query_offsets", "query_scatter", "query_gather")]
         dummy = cl.to_device(np.zeros(1, np.int32))
