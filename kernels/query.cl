@@ -102,7 +102,9 @@ inline float16 query_gather16(__global const float *restrict p, int16 idx)
 typedef int int16u __attribute__((ext_vector_type(16), aligned(4)));
 #define QUERY_LOADI16(p) (*(__global const int16u *)(p))
 #define QUERY_PREFETCHW(p) __builtin_prefetch((p), 1)
+#define QUERY_PREFETCH(p) __builtin_prefetch((p))
 #else
+#define QUERY_PREFETCH(p) prefetch((p), 1)
 #define QUERY_LOADI16(p) vload16(0, (p))
 #define QUERY_PREFETCHW(p) prefetch((p), 1)
 #endif
@@ -202,6 +204,10 @@ __kernel void query(__global const volume_record_t *restrict records,
         const int count = VS_MINI(QUERY_LANES, i1 - b0);
         float16 px, py, pz, ux, uy, uz;
         if (use_order) {   /* the sorted records (query_scatter); a partial block repeats its last */
+            /* the records 4 blocks ahead (gathers do not wake the hardware's stream prefetch) */
+            #pragma unroll
+            for (int l = 0; l < QUERY_LANES * QUERY_POINT_RECORD; l += 16)
+                QUERY_PREFETCH(positions + (size_t)QUERY_POINT_RECORD * (b0 + 4 * QUERY_LANES) + l);
             const int16 idx = QUERY_POINT_RECORD * (b0 + QUERY_MIN(lane, count - 1));
             px = QUERY_GATHER(positions, idx); py = QUERY_GATHER(positions + 1, idx); pz = QUERY_GATHER(positions + 2, idx);
             ux = QUERY_GATHER(positions + 3, idx); uy = QUERY_GATHER(positions + 4, idx); uz = QUERY_GATHER(positions + 5, idx);
