@@ -31,7 +31,7 @@ from ..reference.query_scene import query_scene as reference_query_scene
 from . import query_scene, record
 from .options import LEAK_MODES, QueryOptions
 
-QUERY_CHUNK = 1 << 20  # points per chunk: launch, reordering and streaming unit; bounded memory for any N
+QUERY_CHUNK = 1 << 21  # points per chunk: launch, reordering and streaming unit; bounded memory for any N
 QUERY_PORTABLE = False  # True: kernels/query.cl without its x86 AVX-512 builtins (other devices' path; the tests run it)
 QUERY_POINTS_PER_ITEM = 16  # consecutive points per work-item of kernels/query.cl, a multiple of its 16-point blocks (32, 64: no gain seen)
 BUCKET_POINTS = 1024  # reordering: buckets are made coarse enough for about this many points each, on average
