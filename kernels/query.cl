@@ -8,31 +8,36 @@
  * records: (nprobes, VOLUME_RECORD) (shgrid/volume/record.py); nearest: (nprobes,); visibility:
  * (nprobes, O*O, 2) (unused unless leak_mode is visibility); probe_offsets: (nprobes, 3), the
  * relocation layer (read only when relocated; trilinear weights stay the grid's, the visibility
- * test measures from the moved probes); positions, normals: (N, 3) (normals
- * normalised here); out: (N, 3);
- * outside: 2 counters, points outside the box and points with a bad position or normal (the host
- * then finds and names them), each work-item adding its counts once; with use_order the points
- * are read in visiting order, slot s being point order[s] (query_scatter below), out takes the
- * results in that same order and query_gather puts them back at the points' own indices. Each
- * point's result is computed alone, so the visiting order changes no bit of it. With
- * VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs
- * names these arguments); float64 mirror: shgrid/reference/query.py.
+ * test measures from the moved probes); positions, normals: (N, 3) (normals normalised here), or
+ * with use_order positions holds the points in visiting order, QUERY_POINT_RECORD floats a slot
+ * (x y z nx ny nz, the point's index as int bits, 0: query_scatter below; normals then unused);
+ * out: (N, 3); outside: 2 counters, points outside the box and points with a bad position or
+ * normal (the host then finds and names them), each work-item adding its counts once; order:
+ * unused here (query_scene.cl reads it). With use_order out takes the results in visiting order
+ * and query_gather puts them back at the points' own indices. Each point's result is computed
+ * alone, so the visiting order changes no bit of it. With VOLUME_RECORD_HALF the records are half
+ * floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments); float64 mirror:
+ * shgrid/reference/query.py.
  */
-/* Each work-item takes QUERY_POINTS_PER_ITEM consecutive slots in blocks of 16, in two steps.
+/* Each work-item takes QUERY_POINTS_PER_ITEM consecutive slots in blocks of 16, in three steps.
  * First across the block's points, 16 lanes at a time (float16 vectors): the normals normalised,
  * the moved positions, the bad and outside points counted, the cells found (one multiply an axis,
  * the scale (n - 1) / (h - l) computed once), the 8 trilinear weights times validity (a gather of
- * 16 probes' validity a corner) and their sum, the weights renormalised, and the 9 basis values of
- * the polynomial, all into private arrays; in visiting order the points themselves are gathered
- * through order, and the next block's prefetched. Then point by point: a record is two float16
- * halves (coefficients 0..7 of R and G; of B, then R8 G8 B8 and the validity), so the blend of a
- * corner is two FMAs of 16 lanes, and the polynomial two multiplies and a few shuffles of the two
- * sums. Against the previous kernel (a point at a time, scalar, two points pipelined in slots,
- * an atomic per outside point; about 650 instructions a point) about 110 instructions a point
- * and half the time or less (interleaved A/B in one process, 2^20 points sorted by cell, 64^3
- * volume, leak validity: 76 against 129-164 ns a point, 50 against 112 with the probes in cache,
- * on the 2-core VM while shared; benchmarks/bench_query.py has the end-to-end rates).
- * volume_sample.h's scalar code stays bounce.cl's. */
+ * 16 probes' validity a corner) and their sum, the weights renormalised, into private arrays; in
+ * visiting order the points come from their sorted records (6 gathers, the records 4 blocks ahead
+ * prefetched: gathers do not start the hardware's stream prefetch). Then point by point the
+ * blend: a record is two float16 halves (coefficients 0..7 of R and G; of B, then R8 G8 B8 and
+ * the validity), so a corner is two FMAs of 16 lanes, and the two sums are kept as the block's
+ * rows. Last, across the lanes again, the polynomial: the 16 x 16 rows transposed (4 steps of one
+ * two-source shuffle a row), so that each coefficient of the 16 points is one vector and
+ * E = sum_k y_k L_k is 9 FMAs a channel with the basis values y_k computed 16 at a time; the
+ * results are stored interleaved 16 at a time (or one by one in visiting order). The transposed
+ * polynomial replaced a reduction of shuffles per point and the basis values gathered per point
+ * from private arrays, the slowest part: in cache 31.0 -> 26.9 ns a point, 8^3 random 37.8 -> 35.3
+ * (2^20 points, leak validity, interleaved A/B in one process on the 2-core VM, quiet). The first
+ * form of this kernel (a point at a time, scalar: about 650 instructions a point) took 129-164 ns
+ * a point sorted by cell where the 16-lane one took 76 (benchmarks/bench_query.py has the
+ * end-to-end rates). volume_sample.h's scalar code stays bounce.cl's. */
 #include "leak.h"
 
 #ifndef QUERY_POINTS_PER_ITEM
@@ -83,7 +88,7 @@
 #define QUERY_SQRT(v) sqrt(v)
 #endif
 
-/* 16 floats p[idx[j]] (idx: offsets in floats), 16 consecutive ints, a prefetch */
+/* 16 floats p[idx[j]] (idx: offsets in floats); prefetches for reading and for writing */
 #if QUERY_AVX512
 #define QUERY_GATHER(p, idx) __builtin_ia32_gathersiv16sf((float16)0.0f, (p), (idx), (ushort)0xffff, 4)
 #else
@@ -99,13 +104,10 @@ inline float16 query_gather16(__global const float *restrict p, int16 idx)
 #define QUERY_GATHER(p, idx) query_gather16((p), (idx))
 #endif
 #ifdef __clang__
-typedef int int16u __attribute__((ext_vector_type(16), aligned(4)));
-#define QUERY_LOADI16(p) (*(__global const int16u *)(p))
 #define QUERY_PREFETCHW(p) __builtin_prefetch((p), 1)
 #define QUERY_PREFETCH(p) __builtin_prefetch((p))
 #else
 #define QUERY_PREFETCH(p) prefetch((p), 1)
-#define QUERY_LOADI16(p) vload16(0, (p))
 #define QUERY_PREFETCHW(p) prefetch((p), 1)
 #endif
 
@@ -371,16 +373,21 @@ __kernel void query(__global const volume_record_t *restrict records,
  * gives each point its bucket (from its position, clamped to the box; 16 points at a time) and
  * counts the buckets of each of the ranges of `range` consecutive points; query_offsets turns the
  * counts into the first slot of each (bucket, range) pair, buckets in flat order i + bnx (j + bny
- * k), ranges in order; query_scatter puts each point's index in its slot and overwrites the
- * point's key with its slot. order is then the stable sort of the points by bucket (mirror:
+ * k), ranges in order; query_scatter writes each point's record (QUERY_POINT_RECORD floats: its
+ * position, normal and index) into its slot of points, with with_order its index into order too
+ * (query_scene.cl reads the points through it), and overwrites the point's key with its slot.
+ * The slots are the stable sort of the points by bucket (mirror:
  * shgrid.reference.query.visiting_order), keys its inverse, which query_gather reads to put the
- * results, written by the query in visiting order, back in the input's order: random reads there
- * cost less than the query's random writes did (15 against 50 ns a point, random points in a 64^3
- * volume). The query reads the points through order rather than a sorted copy: the scatter of
- * the index alone takes 4-5 ns a point where copying positions and normals too took 17-31, about
- * what the query's gathers of the points cost it (same process, shared VM). keys, order: (N,)
- * int; counts: (ranges, bnx bny bnz) int. The host skips all of it where a sample of the points
- * shows them already in long runs per bucket (as a mesh's vertices come). */
+ * results, written by the query in visiting order, back in the input's order (random reads there
+ * cost less than random writes from the query: 57 against 47 + 6 ns a point). The query then reads
+ * the records in sequence where it read the points through order with gathers (57.7 against 69
+ * ns a point for the scatter and the query together, 2^20 random points in a 64^3 volume,
+ * interleaved in one process); the scatter fetches for writing the line of the point 16 ahead
+ * (QUERY_SCATTER_AHEAD: its slot as the counts stand, nearly always the one it gets), since random
+ * stores otherwise wait for their lines one at a time (12.3 -> 8.0 ns a point). keys, order: (N,)
+ * int; points: (N, QUERY_POINT_RECORD) float; counts: (ranges, bnx bny bnz) int. The host skips
+ * all of it where a sample of the points shows them already in long runs per bucket (as a mesh's
+ * vertices come). */
 __kernel void query_buckets(__global const float *restrict positions,
                             const float lx, const float ly, const float lz,
                             const float hx, const float hy, const float hz,
