@@ -282,6 +282,27 @@ def test_visiting_order_matches_the_mirror(dims, count, rng):
     np.testing.assert_array_equal(np.sort(order), np.arange(count))
 
 
+def test_kept_reordering_arrays_give_the_same_bits(rng):
+    # The reordering's arrays outlive a call, for the next of the same size (shgrid.volume.query.take_scratch):
+    # reused, by the same volume or another of the same bucket count, and taken while another query holds
+    # the idle set, they give the bits of the query without reordering.
+    import shgrid.volume.query as query_mod
+    from shgrid.volume.options import QueryOptions
+
+    vol, other = random_volume(rng), random_volume(rng)
+    p, n = random_points(rng, vol, 4000)
+    q, m = random_points(rng, other, 4000)
+    plain, other_plain = vol.irradiance(p, n, reorder=False), other.irradiance(q, m, reorder=False)
+    for _ in range(2):
+        np.testing.assert_array_equal(vol.irradiance(p, n, chunk=1500), plain)
+        np.testing.assert_array_equal(other.irradiance(q, m, chunk=1500), other_plain)
+    held = query_mod.KernelQuery(vol, QueryOptions().resolve(vol), True, 1500)  # holds the idle set
+    np.testing.assert_array_equal(vol.irradiance(p, n, chunk=1500), plain)
+    out = np.empty((1500, 3), np.float32)
+    held(p[:1500], n[:1500], out)
+    np.testing.assert_array_equal(out, plain[:1500])
+
+
 def test_bucket_layout_keeps_buckets_full():
     from shgrid.core.grid import Grid
     from shgrid.volume.query import BUCKET_POINTS, bucket_layout
