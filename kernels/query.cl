@@ -8,37 +8,46 @@
  * records: (nprobes, VOLUME_RECORD) (shgrid/volume/record.py); nearest: (nprobes,); visibility:
  * (nprobes, O*O, 2) (unused unless leak_mode is visibility); probe_offsets: (nprobes, 3), the
  * relocation layer (read only when relocated; trilinear weights stay the grid's, the visibility
- * test measures from the moved probes); positions, normals: (N, 3) (normals
- * normalised here); out: (N, 3);
- * outside: 2 counters, points outside the box and points with a bad position or normal (the host
- * then finds and names them), each work-item adding its counts once; with use_order the points
- * are read in visiting order, slot s being point order[s] (query_scatter below), out takes the
- * results in that same order and query_gather puts them back at the points' own indices. Each
- * point's result is computed alone, so the visiting order changes no bit of it. With
- * VOLUME_RECORD_HALF the records are half floats. Host side: shgrid/volume/query.py (QueryArgs
- * names these arguments); float64 mirror: shgrid/reference/query.py.
+ * test measures from the moved probes); positions, normals: (N, 3) (normals normalised here), or
+ * with use_order positions holds the points in visiting order, QUERY_POINT_RECORD floats a slot
+ * (x y z nx ny nz, the point's index as int bits, 0: query_scatter below; normals then unused);
+ * out: (N, 3); outside: 2 counters, points outside the box and points with a bad position or
+ * normal (the host then finds and names them), each work-item adding its counts once; order:
+ * unused here (query_scene.cl reads it). With use_order out takes the results in visiting order
+ * and query_gather puts them back at the points' own indices. Each point's result is computed
+ * alone, so the visiting order changes no bit of it. With VOLUME_RECORD_HALF the records are half
+ * floats. Host side: shgrid/volume/query.py (QueryArgs names these arguments); float64 mirror:
+ * shgrid/reference/query.py.
  */
-/* Each work-item takes QUERY_POINTS_PER_ITEM consecutive slots in blocks of 16, in two steps.
+/* Each work-item takes QUERY_POINTS_PER_ITEM consecutive slots in blocks of 16, in three steps.
  * First across the block's points, 16 lanes at a time (float16 vectors): the normals normalised,
  * the moved positions, the bad and outside points counted, the cells found (one multiply an axis,
  * the scale (n - 1) / (h - l) computed once), the 8 trilinear weights times validity (a gather of
- * 16 probes' validity a corner) and their sum, the weights renormalised, and the 9 basis values of
- * the polynomial, all into private arrays; in visiting order the points themselves are gathered
- * through order, and the next block's prefetched. Then point by point: a record is two float16
- * halves (coefficients 0..7 of R and G; of B, then R8 G8 B8 and the validity), so the blend of a
- * corner is two FMAs of 16 lanes, and the polynomial two multiplies and a few shuffles of the two
- * sums. Against the previous kernel (a point at a time, scalar, two points pipelined in slots,
- * an atomic per outside point; about 650 instructions a point) about 110 instructions a point
- * and half the time or less (interleaved A/B in one process, 2^20 points sorted by cell, 64^3
- * volume, leak validity: 76 against 129-164 ns a point, 50 against 112 with the probes in cache,
- * on the 2-core VM while shared; benchmarks/bench_query.py has the end-to-end rates).
- * volume_sample.h's scalar code stays bounce.cl's. */
+ * 16 probes' validity a corner) and their sum, the weights renormalised, into private arrays; in
+ * visiting order the points come from their sorted records (6 gathers, the records 4 blocks ahead
+ * prefetched: gathers do not start the hardware's stream prefetch). Then point by point the
+ * blend: a record is two float16 halves (coefficients 0..7 of R and G; of B, then R8 G8 B8 and
+ * the validity), so a corner is two FMAs of 16 lanes, and the two sums are kept as the block's
+ * rows. Last, across the lanes again, the polynomial: the 16 x 16 rows transposed (4 steps of one
+ * two-source shuffle a row), so that each coefficient of the 16 points is one vector and
+ * E = sum_k y_k L_k is 9 FMAs a channel with the basis values y_k computed 16 at a time; the
+ * results are stored interleaved 16 at a time (or one by one in visiting order). The transposed
+ * polynomial replaced a reduction of shuffles per point and the basis values gathered per point
+ * from private arrays, the slowest part: in cache 31.0 -> 26.9 ns a point, 8^3 random 37.8 -> 35.3
+ * (2^20 points, leak validity, interleaved A/B in one process on the 2-core VM, quiet). The first
+ * form of this kernel (a point at a time, scalar: about 650 instructions a point) took 129-164 ns
+ * a point sorted by cell where the 16-lane one took 76 (benchmarks/bench_query.py has the
+ * end-to-end rates). volume_sample.h's scalar code stays bounce.cl's. */
 #include "leak.h"
 
 #ifndef QUERY_POINTS_PER_ITEM
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM missing: build through shgrid.core.cl (shgrid.volume.query.query_defines)"
 #endif
 #define QUERY_LANES 16
+#ifndef QUERY_SCATTER_AHEAD
+#define QUERY_SCATTER_AHEAD 16   /* points: how far query_scatter fetches ahead the lines it will write */
+#endif
+#define QUERY_POINT_RECORD 8   /* a point in visiting order: x y z nx ny nz, its index (int bits), 0 */
 #if QUERY_POINTS_PER_ITEM % QUERY_LANES
 #error "kernels/query.cl: QUERY_POINTS_PER_ITEM must be a multiple of 16"
 #endif
@@ -79,7 +88,7 @@
 #define QUERY_SQRT(v) sqrt(v)
 #endif
 
-/* 16 floats p[idx[j]] (idx: offsets in floats), 16 consecutive ints, a prefetch */
+/* 16 floats p[idx[j]] (idx: offsets in floats); prefetches for reading and for writing */
 #if QUERY_AVX512
 #define QUERY_GATHER(p, idx) __builtin_ia32_gathersiv16sf((float16)0.0f, (p), (idx), (ushort)0xffff, 4)
 #else
@@ -95,12 +104,11 @@ inline float16 query_gather16(__global const float *restrict p, int16 idx)
 #define QUERY_GATHER(p, idx) query_gather16((p), (idx))
 #endif
 #ifdef __clang__
-typedef int int16u __attribute__((ext_vector_type(16), aligned(4)));
-#define QUERY_LOADI16(p) (*(__global const int16u *)(p))
+#define QUERY_PREFETCHW(p) __builtin_prefetch((p), 1)
 #define QUERY_PREFETCH(p) __builtin_prefetch((p))
 #else
-#define QUERY_LOADI16(p) vload16(0, (p))
 #define QUERY_PREFETCH(p) prefetch((p), 1)
+#define QUERY_PREFETCHW(p) prefetch((p), 1)
 #endif
 
 /* The validity of probes idx (16 lanes; live: the lanes in use, the others read probe 0). */
@@ -126,6 +134,35 @@ inline float16 query_validity(__global const volume_record_t *restrict records, 
 #endif
     return *(float16 *)v;
 #endif
+}
+
+/* 16 x 16 transpose in place (m[k] lane j <- m[j] lane k): four steps, each swapping one bit of
+ * the row with the same bit of the lane, one two-source shuffle a row. */
+#ifdef __clang__
+#define QUERY_SHUFFLE2(a, b, ...) __builtin_shufflevector((a), (b), __VA_ARGS__)
+#else
+#define QUERY_SHUFFLE2(a, b, ...) shuffle2((a), (b), (uint16)(__VA_ARGS__))
+#endif
+#define QUERY_T8_LO(a, b) QUERY_SHUFFLE2(a, b, 0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23)
+#define QUERY_T8_HI(a, b) QUERY_SHUFFLE2(a, b, 8, 9, 10, 11, 12, 13, 14, 15, 24, 25, 26, 27, 28, 29, 30, 31)
+#define QUERY_T4_LO(a, b) QUERY_SHUFFLE2(a, b, 0, 1, 2, 3, 16, 17, 18, 19, 8, 9, 10, 11, 24, 25, 26, 27)
+#define QUERY_T4_HI(a, b) QUERY_SHUFFLE2(a, b, 4, 5, 6, 7, 20, 21, 22, 23, 12, 13, 14, 15, 28, 29, 30, 31)
+#define QUERY_T2_LO(a, b) QUERY_SHUFFLE2(a, b, 0, 1, 16, 17, 4, 5, 20, 21, 8, 9, 24, 25, 12, 13, 28, 29)
+#define QUERY_T2_HI(a, b) QUERY_SHUFFLE2(a, b, 2, 3, 18, 19, 6, 7, 22, 23, 10, 11, 26, 27, 14, 15, 30, 31)
+#define QUERY_T1_LO(a, b) QUERY_SHUFFLE2(a, b, 0, 16, 2, 18, 4, 20, 6, 22, 8, 24, 10, 26, 12, 28, 14, 30)
+#define QUERY_T1_HI(a, b) QUERY_SHUFFLE2(a, b, 1, 17, 3, 19, 5, 21, 7, 23, 9, 25, 11, 27, 13, 29, 15, 31)
+#define QUERY_TSTEP(m, bit, LO, HI)                                                    \
+    _Pragma("unroll") for (int j = 0; j < QUERY_LANES; ++j) if (!(j & (bit))) {         \
+        const float16 a_ = m[j], b_ = m[j | (bit)];                                     \
+        m[j] = LO(a_, b_);                                                              \
+        m[j | (bit)] = HI(a_, b_);                                                      \
+    }
+inline void query_transpose16(float16 *m)
+{
+    QUERY_TSTEP(m, 8, QUERY_T8_LO, QUERY_T8_HI)
+    QUERY_TSTEP(m, 4, QUERY_T4_LO, QUERY_T4_HI)
+    QUERY_TSTEP(m, 2, QUERY_T2_LO, QUERY_T2_HI)
+    QUERY_TSTEP(m, 1, QUERY_T1_LO, QUERY_T1_HI)
 }
 
 #define QUERY_CLAMP(x, a, b) (!((x) >= (a)) ? (float16)(a) : ((x) > (b) ? (float16)(b) : (x)))
@@ -168,15 +205,14 @@ __kernel void query(__global const volume_record_t *restrict records,
     for (int b0 = i0; b0 < i1; b0 += QUERY_LANES) {
         const int count = VS_MINI(QUERY_LANES, i1 - b0);
         float16 px, py, pz, ux, uy, uz;
-        if (use_order && count == QUERY_LANES) {
-            const int16 idx = 3 * QUERY_LOADI16(order + b0);
+        if (use_order) {   /* the sorted records (query_scatter); a partial block repeats its last */
+            /* the records 4 blocks ahead (gathers do not wake the hardware's stream prefetch) */
+            #pragma unroll
+            for (int l = 0; l < QUERY_LANES * QUERY_POINT_RECORD; l += 16)
+                QUERY_PREFETCH(positions + (size_t)QUERY_POINT_RECORD * (b0 + 4 * QUERY_LANES) + l);
+            const int16 idx = QUERY_POINT_RECORD * (b0 + QUERY_MIN(lane, count - 1));
             px = QUERY_GATHER(positions, idx); py = QUERY_GATHER(positions + 1, idx); pz = QUERY_GATHER(positions + 2, idx);
-            ux = QUERY_GATHER(normals, idx); uy = QUERY_GATHER(normals + 1, idx); uz = QUERY_GATHER(normals + 2, idx);
-            /* the next block's points, while this one is blended */
-            for (int j = b0 + QUERY_LANES; j < VS_MINI(b0 + 2 * QUERY_LANES, n); ++j) {
-                QUERY_PREFETCH(positions + 3 * order[j]);
-                QUERY_PREFETCH(normals + 3 * order[j]);
-            }
+            ux = QUERY_GATHER(positions + 3, idx); uy = QUERY_GATHER(positions + 4, idx); uz = QUERY_GATHER(positions + 5, idx);
         } else if (count == QUERY_LANES) {
             float16 ch[3];
             deinterleave16(positions + 3 * b0, ch);
@@ -186,7 +222,7 @@ __kernel void query(__global const volume_record_t *restrict records,
         } else {   /* the last, partial block: its free lanes repeat its last point */
             float t[6][QUERY_LANES];
             for (int j = 0; j < QUERY_LANES; ++j) {
-                const int slot = b0 + VS_MINI(j, count - 1), i = use_order ? order[slot] : slot;
+                const int i = b0 + VS_MINI(j, count - 1);
                 for (int k = 0; k < 3; ++k) {
                     t[k][j] = positions[3 * i + k];
                     t[3 + k][j] = normals[3 * i + k];
@@ -218,7 +254,8 @@ __kernel void query(__global const volume_record_t *restrict records,
         const float16 wxy[4] = {ex * ey, fx * ey, ex * fy, fx * fy};
         /* per point, lane j of each: the base probe, the 8 weights, the probe for no weight, y_k */
         int bases[QUERY_LANES], fallback[QUERY_LANES];
-        float w[8][QUERY_LANES], y[9][QUERY_LANES];
+        float w[8][QUERY_LANES];
+        float16 rows_lo[QUERY_LANES], rows_hi[QUERY_LANES];
         *(int16 *)bases = base;
         #pragma unroll
         for (int c = 0; c < 8; ++c) {
@@ -256,17 +293,8 @@ __kernel void query(__global const volume_record_t *restrict records,
         const int16 rx = QUERY_MIN(QUERY_TO_INT(gx + 0.5f), nx - 1), ry = QUERY_MIN(QUERY_TO_INT(gy + 0.5f), ny - 1);
         const int16 rz = QUERY_MIN(QUERY_TO_INT(gz + 0.5f), nz - 1);
         *(int16 *)fallback = any ? -1 : rx + nx * (ry + ny * rz);
-        *(float16 *)y[0] = k0;
-        *(float16 *)y[1] = k1 * uy;
-        *(float16 *)y[2] = k1 * uz;
-        *(float16 *)y[3] = k1 * ux;
-        *(float16 *)y[4] = k2 * (ux * uy);
-        *(float16 *)y[5] = k2 * (uy * uz);
-        *(float16 *)y[6] = k6 * (uz * uz) + d6;
-        *(float16 *)y[7] = k2 * (ux * uz);
-        *(float16 *)y[8] = k8 * (ux * ux - uy * uy);
-        /* point by point: the blend and the polynomial */
-        for (int j = 0; j < count; ++j) {
+        /* point by point: the blend of the 8 records, kept as the block's rows */
+        for (int j = 0; j < QUERY_LANES; ++j) {
             float16 lo, hi;   /* lo: R0..7 G0..7; hi: B0..7, R8 G8 B8, validity, padding */
             if (fallback[j] < 0) {
                 __global const volume_record_t *r = records + (size_t)bases[j] * VOLUME_RECORD;
@@ -290,16 +318,40 @@ __kernel void query(__global const volume_record_t *restrict records,
                 lo = QUERY_LOAD16(r);
                 hi = QUERY_LOAD16(r + 16);
             }
-            const float8 yk = (float8)(y[0][j], y[1][j], y[2][j], y[3][j], y[4][j], y[5][j], y[6][j], y[7][j]);
-            const float y8 = y[8][j];
-            const float16 p0 = lo * (float16)(yk, yk);
-            const float16 p1 = hi * (float16)(yk, y8, y8, y8, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f);
-            /* groups of 4: R, G, B partial sums and (R8 y8, G8 y8, B8 y8, 0) */
-            const float16 q = (float16)(p0.s0123, p0.s89ab, p1.s0123, p1.s89ab)
-                            + (float16)(p0.s4567, p0.scdef, p1.s4567, p1.scdef);
-            float16 s = q + q.s1032547698badcfe;
-            s = s + s.s23016745ab89efcd;
-            query_store(out, b0 + j, s.s048 + q.scde, clamp_negative);
+            rows_lo[j] = lo;
+            rows_hi[j] = hi;
+        }
+        /* the polynomial, 16 points across the lanes: the rows transposed into coefficients */
+        const float16 y[9] = {k0, k1 * uy, k1 * uz, k1 * ux, k2 * (ux * uy), k2 * (uy * uz),
+                              k6 * (uz * uz) + d6, k2 * (ux * uz), k8 * (ux * ux - uy * uy)};
+        query_transpose16(rows_lo);
+        float16 er = y[0] * rows_lo[0], eg = y[0] * rows_lo[8];
+        #pragma unroll
+        for (int k = 1; k < 8; ++k) {
+            er += y[k] * rows_lo[k];
+            eg += y[k] * rows_lo[8 + k];
+        }
+        query_transpose16(rows_hi);
+        float16 eb = y[0] * rows_hi[0];
+        #pragma unroll
+        for (int k = 1; k < 8; ++k)
+            eb += y[k] * rows_hi[k];
+        er += y[8] * rows_hi[8];
+        eg += y[8] * rows_hi[9];
+        eb += y[8] * rows_hi[10];
+        if (clamp_negative) {
+            er = er > 0.0f ? er : 0.0f;
+            eg = eg > 0.0f ? eg : 0.0f;
+            eb = eb > 0.0f ? eb : 0.0f;
+        }
+        if (count == QUERY_LANES) {
+            interleave16(out + 3 * b0, er, eg, eb);
+        } else {
+            float e[3][QUERY_LANES];
+            *(float16 *)e[0] = er; *(float16 *)e[1] = eg; *(float16 *)e[2] = eb;
+            for (int j = 0; j < count; ++j)
+                for (int c = 0; c < 3; ++c)
+                    out[3 * (b0 + j) + c] = e[c][j];
         }
     }
     int o[QUERY_LANES], b[QUERY_LANES], so = 0, sb = 0;
@@ -321,16 +373,21 @@ __kernel void query(__global const volume_record_t *restrict records,
  * gives each point its bucket (from its position, clamped to the box; 16 points at a time) and
  * counts the buckets of each of the ranges of `range` consecutive points; query_offsets turns the
  * counts into the first slot of each (bucket, range) pair, buckets in flat order i + bnx (j + bny
- * k), ranges in order; query_scatter puts each point's index in its slot and overwrites the
- * point's key with its slot. order is then the stable sort of the points by bucket (mirror:
+ * k), ranges in order; query_scatter writes each point's record (QUERY_POINT_RECORD floats: its
+ * position, normal and index) into its slot of points, with with_order its index into order too
+ * (query_scene.cl reads the points through it), and overwrites the point's key with its slot.
+ * The slots are the stable sort of the points by bucket (mirror:
  * shgrid.reference.query.visiting_order), keys its inverse, which query_gather reads to put the
- * results, written by the query in visiting order, back in the input's order: random reads there
- * cost less than the query's random writes did (15 against 50 ns a point, random points in a 64^3
- * volume). The query reads the points through order rather than a sorted copy: the scatter of
- * the index alone takes 4-5 ns a point where copying positions and normals too took 17-31, about
- * what the query's gathers of the points cost it (same process, shared VM). keys, order: (N,)
- * int; counts: (ranges, bnx bny bnz) int. The host skips all of it where a sample of the points
- * shows them already in long runs per bucket (as a mesh's vertices come). */
+ * results, written by the query in visiting order, back in the input's order (random reads there
+ * cost less than random writes from the query: 57 against 47 + 6 ns a point). The query then reads
+ * the records in sequence where it read the points through order with gathers (57.7 against 69
+ * ns a point for the scatter and the query together, 2^20 random points in a 64^3 volume,
+ * interleaved in one process); the scatter fetches for writing the line of the point 16 ahead
+ * (QUERY_SCATTER_AHEAD: its slot as the counts stand, nearly always the one it gets), since random
+ * stores otherwise wait for their lines one at a time (12.3 -> 8.0 ns a point). keys, order: (N,)
+ * int; points: (N, QUERY_POINT_RECORD) float; counts: (ranges, bnx bny bnz) int. The host skips
+ * all of it where a sample of the points shows them already in long runs per bucket (as a mesh's
+ * vertices come). */
 __kernel void query_buckets(__global const float *restrict positions,
                             const float lx, const float ly, const float lz,
                             const float hx, const float hy, const float hz,
@@ -387,14 +444,24 @@ __kernel void query_offsets(__global int *restrict counts, const int buckets, co
 }
 
 __kernel void query_scatter(__global int *restrict keys, __global int *restrict counts,
-                            const int buckets, const int n, const int range, __global int *restrict order)
+                            const int buckets, const int n, const int range,
+                            __global const float *restrict positions, __global const float *restrict normals,
+                            __global float *restrict points, __global int *restrict order, const int with_order)
 {
     const int r = get_global_id(0);
     __global int *restrict slot = counts + (size_t)r * buckets;
     const int i1 = VS_MINI(r * range + range, n);
     for (int i = r * range; i < i1; ++i) {
+        /* the line that point i + QUERY_SCATTER_AHEAD will most likely write, fetched for writing:
+         * random stores otherwise wait in the store buffer for their line, one at a time */
+        if (i + QUERY_SCATTER_AHEAD < i1)
+            QUERY_PREFETCHW(points + (size_t)QUERY_POINT_RECORD * slot[keys[i + QUERY_SCATTER_AHEAD]]);
         const int s = slot[keys[i]]++;
-        order[s] = i;
+        const float8 rec = (float8)(positions[3 * i], positions[3 * i + 1], positions[3 * i + 2],
+                                    normals[3 * i], normals[3 * i + 1], normals[3 * i + 2], as_float(i), 0.0f);
+        vstore8(rec, s, points);
+        if (with_order)
+            order[s] = i;
         keys[i] = s;
     }
 }

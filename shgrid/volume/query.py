@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
+import weakref
 
 import numpy as np
 
@@ -29,7 +31,7 @@ from ..reference.query_scene import query_scene as reference_query_scene
 from . import query_scene, record
 from .options import LEAK_MODES, QueryOptions
 
-QUERY_CHUNK = 1 << 20  # points per chunk: launch, reordering and streaming unit; bounded memory for any N
+QUERY_CHUNK = 1 << 21  # points per chunk: launch, reordering and streaming unit; bounded memory for any N
 QUERY_PORTABLE = False  # True: kernels/query.cl without its x86 AVX-512 builtins (other devices' path; the tests run it)
 QUERY_POINTS_PER_ITEM = 16  # consecutive points per work-item of kernels/query.cl, a multiple of its 16-point blocks (32, 64: no gain seen)
 BUCKET_POINTS = 1024  # reordering: buckets are made coarse enough for about this many points each, on average
@@ -235,6 +237,37 @@ class ReferenceQuery:
         return outside
 
 
+class Scratch:
+    """The reordering's arrays for chunks of up to ``chunk`` points in ``buckets`` buckets, and their
+    buffers: counts (BUCKET_RANGES, buckets), keys, order (chunk,) int32, the results in visiting
+    order (chunk, 3) and the points in visiting order (chunk, 8) float32."""
+
+    def __init__(self, chunk: int, buckets: int):
+        self.key = (chunk, buckets)
+        self.arrays = (np.empty((BUCKET_RANGES, buckets), np.int32), np.empty(chunk, np.int32),
+                       np.empty(chunk, np.int32), np.empty((chunk, 3), np.float32), cl.aligned_empty((chunk, 8)))
+        self.bufs = [cl.to_device(a, write=True) for a in self.arrays]
+
+
+_IDLE_SCRATCH: list = []  # at most one Scratch no KernelQuery holds, for the next of the same size
+_SCRATCH_LOCK = threading.Lock()
+
+
+def take_scratch(chunk: int, buckets: int) -> Scratch:
+    """A :class:`Scratch` of that size for one KernelQuery alone: the idle one where it fits (a new
+    one's memory is first touched in the call, about 20 ms a million points here), else a new one."""
+    with _SCRATCH_LOCK:
+        if _IDLE_SCRATCH and _IDLE_SCRATCH[0].key == (chunk, buckets):
+            return _IDLE_SCRATCH.pop()
+    return Scratch(chunk, buckets)
+
+
+def give_back_scratch(scratch: Scratch) -> None:
+    """Keep ``scratch`` (no longer used) as the idle one, in place of any other."""
+    with _SCRATCH_LOCK:
+        _IDLE_SCRATCH[:] = [scratch]
+
+
 class KernelQuery:
     """The kernels on one chunk at a time, for resolved options (:meth:`QueryOptions.resolve`): the
     volume's buffers made and the kernels built once, the reordering's arrays sized for ``chunk``."""
@@ -255,11 +288,10 @@ class KernelQuery:
         if self.reorder:
             self.edge, self.bucket_dims = bucket_layout(volume.grid, chunk)
             buckets = math.prod(self.bucket_dims)
-            self.counts = np.empty((BUCKET_RANGES, buckets), np.int32)
-            self.keys = np.empty(chunk, np.int32)
-            self.order = np.empty(chunk, np.int32)
-            self.sorted = np.empty((chunk, 3), np.float32)  # results in visiting order
-            self.bufs = [cl.to_device(a, write=True) for a in (self.counts, self.keys, self.order, self.sorted)]
+            scratch = take_scratch(chunk, buckets)
+            weakref.finalize(self, give_back_scratch, scratch)
+            self.counts, self.keys, self.order, self.sorted, self.points = scratch.arrays
+            self.bufs = scratch.bufs
             self.order_kernels = [cl.kernel("query.cl", name, query_defines())
                                   for name in ("query_buckets", "query_offsets", "query_scatter", "query_gather")]
         dummy = cl.to_device(np.zeros(1, np.int32))
@@ -299,7 +331,9 @@ class KernelQuery:
         pbuf, nbuf = cl.to_device(pos), cl.to_device(nor)
         use_order = self.reorder and m > 1 and not self.in_runs(pos)
         if use_order:  # the kernel reads the points in visiting order and writes the results in that order
-            self.visit_order(pbuf, m)
+            self.visit_order(pbuf, nbuf, m, with_order=self.use_scene)
+            if not self.use_scene:  # query.cl reads the sorted records, query_scene.cl through order
+                pbuf = nbuf = self.bufs[4]
         args = dataclasses.replace(self.base, positions=pbuf, normals=nbuf, out=self.bufs[3] if use_order else dst,
                                    use_order=use_order, n=m)
         self.kern.set_args(*args.values(), *self.scene_args)
@@ -328,10 +362,12 @@ class KernelQuery:
         changes = int(np.count_nonzero(keys[:len(first)] != keys[len(first):]))
         return changes * COHERENT_RUN <= len(first)
 
-    def visit_order(self, positions_buf, m: int) -> None:
-        """Enqueue the counting sort of kernels/query.cl that fills ``self.order`` for m points
-        and ``self.keys`` with its inverse (each point's slot)."""
-        counts, keys, order, _ = self.bufs
+    def visit_order(self, positions_buf, normals_buf, m: int, with_order: bool = True) -> None:
+        """Enqueue the counting sort of kernels/query.cl for m points: ``self.points`` gets their
+        records in visiting order (what query.cl reads), ``self.keys`` each point's slot (what
+        query_gather reads) and, ``with_order``, ``self.order`` the point of each slot (what
+        query_scene.cl reads)."""
+        counts, keys, order, _, points = self.bufs
         buckets_k, offsets_k, scatter_k, _ = self.order_kernels
         nb = math.prod(self.bucket_dims)
         ranges = BUCKET_RANGES
@@ -341,7 +377,8 @@ class KernelQuery:
         cl.run(buckets_k, self.queue, (ranges,), (1,))
         offsets_k.set_args(counts, np.int32(nb), np.int32(ranges))
         cl.run(offsets_k, self.queue, (1,), (1,))
-        scatter_k.set_args(keys, counts, np.int32(nb), np.int32(m), np.int32(span), order)
+        scatter_k.set_args(keys, counts, np.int32(nb), np.int32(m), np.int32(span), positions_buf, normals_buf,
+                           points, order, np.int32(bool(with_order)))
         cl.run(scatter_k, self.queue, (ranges,), (1,))
 
 
@@ -353,6 +390,7 @@ def query_order(volume, positions, chunk: int | None = None) -> np.ndarray:
     k = KernelQuery(volume, QueryOptions(leak="none").resolve(volume), True, chunk or max(m, 1))
     if m < 2:
         return np.arange(m, dtype=np.int32)
-    k.visit_order(cl.to_device(p), m)
+    buf = cl.to_device(p)
+    k.visit_order(buf, buf, m)
     cl.read_back(k.queue, k.bufs[2], k.order)
     return k.order[:m].copy()
