@@ -301,6 +301,10 @@ def test_kept_reordering_arrays_give_the_same_bits(rng):
     out = np.empty((1500, 3), np.float32)
     held(p[:1500], n[:1500], out)
     np.testing.assert_array_equal(out, plain[:1500])
+    # release_scratch lets the idle set go (what the next call then makes anew gives the same bits)
+    del held
+    assert query_mod.release_scratch() > 0 and query_mod.release_scratch() == 0
+    np.testing.assert_array_equal(vol.irradiance(p, n, chunk=1500), plain)
 
 
 def test_bucket_layout_keeps_buckets_full():

@@ -268,6 +268,15 @@ def give_back_scratch(scratch: Scratch) -> None:
         _IDLE_SCRATCH[:] = [scratch]
 
 
+def release_scratch() -> int:
+    """Free the idle reordering arrays that queries keep for the next call (a long-lived process
+    that is done querying); returns the bytes let go. Queries still running keep their own."""
+    with _SCRATCH_LOCK:
+        freed = sum(a.nbytes for s in _IDLE_SCRATCH for a in s.arrays)
+        _IDLE_SCRATCH.clear()
+    return freed
+
+
 class KernelQuery:
     """The kernels on one chunk at a time, for resolved options (:meth:`QueryOptions.resolve`): the
     volume's buffers made and the kernels built once, the reordering's arrays sized for ``chunk``."""
