@@ -61,7 +61,7 @@ inline void visibility_weights(__global const float *restrict visibility, const 
             const float inv = 1.0f / d;
             __global const float *m = visibility + ((size_t)idx * vis_size * vis_size
                                                     + oct_texel(vx * inv, vy * inv, vz * inv, vis_size)) * 2;
-            const float mean = m[0], var = fabs(m[1] - mean * mean);
+            const float mean = m[0], var = ABS_F(m[1] - mean * mean);
             if (d > mean) {
                 const float t = d - mean;
                 float cheb = var / (var + t * t);

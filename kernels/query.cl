@@ -165,6 +165,25 @@ inline void query_transpose16(float16 *m)
     QUERY_TSTEP(m, 1, QUERY_T1_LO, QUERY_T1_HI)
 }
 
+#define QUERY_ABS(x) as_float16(as_int16(x) & 0x7fffffff)
+
+/* oct_texel (kernels/leak.h) for 16 unit directions: the same operations lane by lane, so the
+ * same texels (a zero |x| there keeps its sign, which changes no texel). */
+inline int16 query_oct_texel(float16 x, float16 y, float16 z, int size)
+{
+    const float16 l1 = QUERY_ABS(x) + QUERY_ABS(y) + QUERY_ABS(z);
+    float16 u = x / l1, w = z / l1;
+    const float16 u2 = (1.0f - QUERY_ABS(w)) * (u >= 0.0f ? 1.0f : -1.0f);
+    const float16 w2 = (1.0f - QUERY_ABS(u)) * (w >= 0.0f ? 1.0f : -1.0f);
+    const int16 lower = y < 0.0f;
+    u = lower ? u2 : u;
+    w = lower ? w2 : w;
+    int16 c = QUERY_TO_INT((u + 1.0f) * 0.5f * (float)size), r = QUERY_TO_INT((w + 1.0f) * 0.5f * (float)size);
+    c = c < 0 ? 0 : (c >= size ? size - 1 : c);
+    r = r < 0 ? 0 : (r >= size ? size - 1 : r);
+    return r * size + c;
+}
+
 #define QUERY_CLAMP(x, a, b) (!((x) >= (a)) ? (float16)(a) : ((x) > (b) ? (float16)(b) : (x)))
 #define QUERY_MIN(a, b) ((a) < (b) ? (a) : (b))
 
@@ -264,20 +283,41 @@ __kernel void query(__global const volume_record_t *restrict records,
                 wc *= query_validity(records, base + corner_offset[c]);
             *(float16 *)w[c] = wc;
         }
-        if (use_extra) {   /* visibility: the Chebyshev weights, point by point */
-            const volume_grid g = {lx, ly, lz, hx, hy, hz, nx, ny, nz};
-            float p3[6][QUERY_LANES];
-            *(float16 *)p3[0] = px; *(float16 *)p3[1] = py; *(float16 *)p3[2] = pz;
-            *(float16 *)p3[3] = ux; *(float16 *)p3[4] = uy; *(float16 *)p3[5] = uz;
-            for (int j = 0; j < count; ++j) {
-                volume_cell cell;
-                for (int c = 0; c < 8; ++c)
-                    cell.idx[c] = bases[j] + corner_offset[c];
-                float extra[8];
-                visibility_weights(visibility, vis_size, probe_offsets, relocated, g, &cell,
-                                   p3[0][j], p3[1][j], p3[2][j], p3[3][j], p3[4][j], p3[5][j], extra);
-                for (int c = 0; c < 8; ++c)
-                    w[c][j] *= extra[c];
+        if (use_extra) {   /* visibility: the Chebyshev weights, 16 points a corner */
+            const int16 cxyz[3] = {cx, cy, cz};
+            const int16 step[3] = {(int16)sx, (int16)(sy ? 1 : 0), (int16)(sz ? 1 : 0)};
+            const float lo3[3] = {lx, ly, lz}, hi3[3] = {hx, hy, hz};
+            const int n3[3] = {nx, ny, nz};
+            float16 q[3][2];   /* the probes' grid positions (volume_probe_position), the cell's two a side */
+            #pragma unroll
+            for (int a = 0; a < 3; ++a)
+                #pragma unroll
+                for (int s = 0; s < 2; ++s)
+                    q[a][s] = n3[a] > 1 ? lo3[a] + (hi3[a] - lo3[a]) * QUERY_TO_FLOAT(cxyz[a] + s * step[a]) / (float)(n3[a] - 1)
+                                        : (float16)(0.5f * (lo3[a] + hi3[a]));
+            #pragma unroll
+            for (int c = 0; c < 8; ++c) {
+                const int16 idx = base + corner_offset[c];
+                float16 qx = q[0][c & 1], qy = q[1][(c >> 1) & 1], qz = q[2][c >> 2];
+                if (relocated) {   /* measured from the moved probe, as volume_probe_moved */
+                    const int16 o = 3 * idx;
+                    qx += QUERY_GATHER(probe_offsets, o);
+                    qy += QUERY_GATHER(probe_offsets + 1, o);
+                    qz += QUERY_GATHER(probe_offsets + 2, o);
+                }
+                const float16 vx = px - qx, vy = py - qy, vz = pz - qz;
+                const float16 d = QUERY_SQRT(vx * vx + vy * vy + vz * vz);
+                const int16 seen = d > 0.0f;
+                const float16 inv = 1.0f / d;
+                const int16 texel = query_oct_texel(vx * inv, vy * inv, vz * inv, vis_size);
+                const int16 m = ((idx * vis_size * vis_size) + (seen ? texel : 0)) * 2;
+                const float16 mean = QUERY_GATHER(visibility, m), m2 = QUERY_GATHER(visibility + 1, m);
+                const float16 var = QUERY_ABS(m2 - mean * mean);
+                const float16 t = d - mean;
+                const float16 cheb = var / (var + t * t);
+                float16 wv = (seen & (d > mean)) ? cheb * cheb * cheb : 1.0f;
+                wv = wv > LEAK_MIN_WEIGHT ? wv : LEAK_MIN_WEIGHT;
+                *(float16 *)w[c] *= wv;
             }
         }
         float16 wsum = 0.0f;
