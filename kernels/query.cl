@@ -25,10 +25,16 @@
  * the scale (n - 1) / (h - l) computed once), the 8 trilinear weights times validity (a gather of
  * 16 probes' validity a corner) and their sum, the weights renormalised, into private arrays; in
  * visiting order the points come from their sorted records (6 gathers, the records 4 blocks ahead
- * prefetched: gathers do not start the hardware's stream prefetch). Then point by point the
- * blend: a record is two float16 halves (coefficients 0..7 of R and G; of B, then R8 G8 B8 and
- * the validity), so a corner is two FMAs of 16 lanes, and the two sums are kept as the block's
- * rows. Last, across the lanes again, the polynomial: the 16 x 16 rows transposed (4 steps of one
+ * prefetched: gathers do not start the hardware's stream prefetch); with leak visibility the
+ * Chebyshev weights too, a corner at a time across the lanes: the probes' grid positions from the
+ * cell (the two a side, volume_probe_position's arithmetic) plus their gathered relocation
+ * offsets, the direction and distance, query_oct_texel (oct_texel's operations lane by lane) and
+ * the two moments gathered; the same bits as leak.h's visibility_weights point by point, which
+ * took 6-10 times as long as the rest of the query (two_rooms, 1 M random points, interleaved
+ * A/B in one process on the shared 2-core VM: 1.3 -> 6.0 Mpoints/s; none 11-14, validity 14).
+ * Then point by point the blend: a record is two float16 halves (coefficients 0..7 of R and G;
+ * of B, then R8 G8 B8 and the validity), so a corner is two FMAs of 16 lanes, and the two sums
+ * are kept as the block's rows. Last, across the lanes again, the polynomial: the 16 x 16 rows transposed (4 steps of one
  * two-source shuffle a row), so that each coefficient of the 16 points is one vector and
  * E = sum_k y_k L_k is 9 FMAs a channel with the basis values y_k computed 16 at a time; the
  * results are stored interleaved 16 at a time (or one by one in visiting order). The transposed
