@@ -32,18 +32,18 @@
  * the two moments gathered; the same bits as leak.h's visibility_weights point by point, which
  * took 6-10 times as long as the rest of the query (two_rooms, 1 M random points, interleaved
  * A/B in one process on the shared 2-core VM: 1.3 -> 6.0 Mpoints/s; none 11-14, validity 14).
- * Then point by point the blend: a record is two float16 halves (coefficients 0..7 of R and G;
- * of B, then R8 G8 B8 and the validity), so a corner is two FMAs of 16 lanes, and the two sums
- * are kept as the block's rows. Last, across the lanes again, the polynomial: the 16 x 16 rows transposed (4 steps of one
- * two-source shuffle a row), so that each coefficient of the 16 points is one vector and
- * E = sum_k y_k L_k is 9 FMAs a channel with the basis values y_k computed 16 at a time; the
- * results are stored interleaved 16 at a time (or one by one in visiting order). The transposed
- * polynomial replaced a reduction of shuffles per point and the basis values gathered per point
- * from private arrays, the slowest part: in cache 31.0 -> 26.9 ns a point, 8^3 random 37.8 -> 35.3
- * (2^20 points, leak validity, interleaved A/B in one process on the 2-core VM, quiet). The first
- * form of this kernel (a point at a time, scalar: about 650 instructions a point) took 129-164 ns
- * a point sorted by cell where the 16-lane one took 76 (benchmarks/bench_query.py has the
- * end-to-end rates). volume_sample.h's scalar code stays bounce.cl's. */
+ * Then point by point the blend: a record is two float16 halves (coefficients 0..7 of R and G; of
+ * B, then R8 G8 B8 and the validity), so a corner is two FMAs of 16 lanes, and the two sums are
+ * kept as the block's rows. Last, across the lanes again, the polynomial: the 16 x 16 rows
+ * transposed (4 steps of one two-source shuffle a row), so that each coefficient of the 16 points
+ * is one vector and E = sum_k y_k L_k is 9 FMAs a channel with the basis values y_k computed 16 at
+ * a time; the results are stored interleaved 16 at a time (or one by one in visiting order). The
+ * transposed polynomial replaced a reduction of shuffles per point and the basis values gathered
+ * per point from private arrays, the slowest part: in cache 31.0 -> 26.9 ns a point, 8^3 random
+ * 37.8 -> 35.3 (2^20 points, leak validity, interleaved A/B in one process on the 2-core VM,
+ * quiet). The first form of this kernel (a point at a time, scalar: about 650 instructions a point)
+ * took 129-164 ns a point sorted by cell where the 16-lane one took 76 (benchmarks/bench_query.py
+ * has the end-to-end rates). volume_sample.h's scalar code stays bounce.cl's. */
 #include "leak.h"
 
 #ifndef QUERY_POINTS_PER_ITEM
