@@ -109,6 +109,25 @@ inline float16 query_gather16(__global const float *restrict p, int16 idx)
 }
 #define QUERY_GATHER(p, idx) query_gather16((p), (idx))
 #endif
+/* 16 floats p[idx[j] * stride + add[j]]: per-probe data of any volume. The AVX-512 gathers take
+ * 32-bit offsets, so a volume whose per-probe arrays pass 2^31 floats (16.7 M probes with 8 x 8
+ * visibility maps, 67 M with float records: shgrid.volume.query.wide_offsets) is built with the
+ * portable path (QUERY_PORTABLE=1), whose offsets are size_t. */
+#if QUERY_AVX512
+#define QUERY_GATHER_AT(p, idx, stride, add) QUERY_GATHER((p), (idx) * (stride) + (add))
+#else
+inline float16 query_gather_at(__global const float *restrict p, int16 idx, int stride, int16 add)
+{
+    int ii[QUERY_LANES], aa[QUERY_LANES];
+    float v[QUERY_LANES];
+    *(int16 *)ii = idx;
+    *(int16 *)aa = add;
+    for (int j = 0; j < QUERY_LANES; ++j)
+        v[j] = p[(size_t)ii[j] * stride + aa[j]];
+    return *(float16 *)v;
+}
+#define QUERY_GATHER_AT(p, idx, stride, add) query_gather_at((p), (idx), (stride), (add))
+#endif
 #ifdef __clang__
 #define QUERY_PREFETCHW(p) __builtin_prefetch((p), 1)
 #define QUERY_PREFETCH(p) __builtin_prefetch((p))
@@ -306,18 +325,19 @@ __kernel void query(__global const volume_record_t *restrict records,
                 const int16 idx = base + corner_offset[c];
                 float16 qx = q[0][c & 1], qy = q[1][(c >> 1) & 1], qz = q[2][c >> 2];
                 if (relocated) {   /* measured from the moved probe, as volume_probe_moved */
-                    const int16 o = 3 * idx;
-                    qx += QUERY_GATHER(probe_offsets, o);
-                    qy += QUERY_GATHER(probe_offsets + 1, o);
-                    qz += QUERY_GATHER(probe_offsets + 2, o);
+                    qx += QUERY_GATHER_AT(probe_offsets, idx, 3, (int16)0);
+                    qy += QUERY_GATHER_AT(probe_offsets + 1, idx, 3, (int16)0);
+                    qz += QUERY_GATHER_AT(probe_offsets + 2, idx, 3, (int16)0);
                 }
                 const float16 vx = px - qx, vy = py - qy, vz = pz - qz;
                 const float16 d = QUERY_SQRT(vx * vx + vy * vy + vz * vz);
                 const int16 seen = d > 0.0f;
                 const float16 inv = 1.0f / d;
                 const int16 texel = query_oct_texel(vx * inv, vy * inv, vz * inv, vis_size);
-                const int16 m = ((idx * vis_size * vis_size) + (seen ? texel : 0)) * 2;
-                const float16 mean = QUERY_GATHER(visibility, m), m2 = QUERY_GATHER(visibility + 1, m);
+                const int16 at = (seen ? texel : 0) * 2;
+                const int map = vis_size * vis_size * 2;
+                const float16 mean = QUERY_GATHER_AT(visibility, idx, map, at);
+                const float16 m2 = QUERY_GATHER_AT(visibility + 1, idx, map, at);
                 const float16 var = QUERY_ABS(m2 - mean * mean);
                 const float16 t = d - mean;
                 const float16 cheb = var / (var + t * t);

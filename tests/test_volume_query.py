@@ -450,3 +450,26 @@ def test_portable_kernel_matches_the_reference(leak, half, rng, monkeypatch):
         assert_matches_reference(vol, slow, mirror, p[ok], n[ok], f"portable {leak}")
     with pytest.raises(ShgridError, match="position at row 5 is not finite"):
         vol.irradiance(p, n, leak=leak, half=half)
+
+
+def test_volumes_past_32_bit_gather_offsets_take_the_portable_path(rng, monkeypatch):
+    # kernels/query.cl's AVX-512 gathers take 32-bit float offsets: a volume whose records (32 floats
+    # a probe), 8 x 8 visibility maps (128 floats) or offsets pass 2^31 floats is built portable
+    # (size_t offsets), which test_portable_kernel_matches_the_reference checks on small volumes.
+    import shgrid.volume.query as query_mod
+
+    assert not query_mod.wide_offsets((1 << 31) // 128 - 1, 128) and query_mod.wide_offsets((1 << 31) // 128, 128)
+    assert query_mod.wide_offsets(256 ** 3, 128)                  # 256³ probes with visibility maps
+    assert not query_mod.wide_offsets(256 ** 3, 2) and query_mod.wide_offsets((1 << 31) // 32, 2)
+    assert query_mod.query_defines(wide=True)["QUERY_PORTABLE"] == 1 == 1 - query_mod.query_defines()["QUERY_PORTABLE"]
+    # a small volume taken as wide builds the portable kernel and gives its bits
+    vol = random_volume(rng, visibility=rng.uniform(0.5, 2.0, (3, 4, 5, 16, 2)))
+    p, n = random_points(rng, vol, 2000)
+    monkeypatch.setattr(query_mod, "QUERY_PORTABLE", True)
+    portable = vol.irradiance(p, n, leak="visibility")
+    monkeypatch.setattr(query_mod, "QUERY_PORTABLE", False)
+    monkeypatch.setattr(query_mod, "wide_offsets", lambda probes, vis_floats: True)
+    built, kernel = [], query_mod.cl.kernel
+    monkeypatch.setattr(query_mod.cl, "kernel", lambda f, name, defines: built.append((name, defines)) or kernel(f, name, defines))
+    np.testing.assert_array_equal(vol.irradiance(p, n, leak="visibility"), portable)
+    assert [d["QUERY_PORTABLE"] for name, d in built if name == "query"] == [1]

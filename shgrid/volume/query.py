@@ -87,10 +87,19 @@ def launch_size(count: int, per_item: int, local) -> tuple[int]:
     return (-(-items // step) * step,)
 
 
-def query_defines(half: bool = False) -> dict:
-    """The ``-D`` constants of kernels/query.cl (``half``: float16 probe records)."""
+def query_defines(half: bool = False, wide: bool = False) -> dict:
+    """The ``-D`` constants of kernels/query.cl (``half``: float16 probe records; ``wide``: per-probe
+    arrays past 32-bit offsets, :func:`wide_offsets`, which only the portable path indexes)."""
     return {**sh.kernel_defines(), **record.kernel_defines(half), "QUERY_POINTS_PER_ITEM": QUERY_POINTS_PER_ITEM,
-            "QUERY_PORTABLE": int(QUERY_PORTABLE)}
+            "QUERY_PORTABLE": int(QUERY_PORTABLE or wide)}
+
+
+def wide_offsets(probes: int, vis_floats: int) -> bool:
+    """Whether a volume of ``probes`` probes (``vis_floats`` floats of visibility map each) has a
+    per-probe array whose float offsets pass 2^31, where kernels/query.cl's AVX-512 gathers (32-bit
+    offsets) would wrap: the probe records, the visibility maps or the relocation offsets."""
+    per_probe = max(record.kernel_defines()["VOLUME_RECORD"], int(vis_floats), 3)
+    return int(probes) * per_probe >= 1 << 31
 
 
 def bucket_layout(grid: Grid, count: int) -> tuple[int, tuple[int, int, int]]:
@@ -284,12 +293,13 @@ class KernelQuery:
     def __init__(self, volume, options: QueryOptions, reorder: bool = True, chunk: int = QUERY_CHUNK):
         self.queue = cl.get_queue()
         self.use_scene = query_scene.traces_scene(options)
+        vis = volume.visibility if volume.visibility is not None else np.zeros((1, 1, 1, 1, 2), np.float32)
         if self.use_scene:
             self.kern, self.scene_args = query_scene.scene_kernel(options)
         else:
-            self.kern = cl.kernel("query.cl", "query", query_defines(options.half))
+            wide = wide_offsets(volume.grid.count, vis.shape[-2] * vis.shape[-1])
+            self.kern = cl.kernel("query.cl", "query", query_defines(options.half, wide))
             self.scene_args = []
-        vis = volume.visibility if volume.visibility is not None else np.zeros((1, 1, 1, 1, 2), np.float32)
         self.outside = np.zeros(2, np.int32)  # points outside the box, points with bad input
         self.outside_buf = cl.to_device(self.outside, write=True)
         self.grid = volume.grid
