@@ -94,26 +94,13 @@
 #define QUERY_SQRT(v) sqrt(v)
 #endif
 
-/* 16 floats p[idx[j]] (idx: offsets in floats); prefetches for reading and for writing */
-#if QUERY_AVX512
-#define QUERY_GATHER(p, idx) __builtin_ia32_gathersiv16sf((float16)0.0f, (p), (idx), (ushort)0xffff, 4)
-#else
-inline float16 query_gather16(__global const float *restrict p, int16 idx)
-{
-    int ii[QUERY_LANES];
-    float v[QUERY_LANES];
-    *(int16 *)ii = idx;
-    for (int j = 0; j < QUERY_LANES; ++j)
-        v[j] = p[ii[j]];
-    return *(float16 *)v;
-}
-#define QUERY_GATHER(p, idx) query_gather16((p), (idx))
-#endif
-/* 16 floats p[idx[j] * stride + add[j]]: per-probe data of any volume. The AVX-512 gathers take
- * 32-bit offsets, so a volume whose per-probe arrays pass 2^31 floats (16.7 M probes with 8 x 8
+/* QUERY_GATHER: 16 floats p[idx[j]] (idx: offsets in floats). QUERY_GATHER_AT: 16 floats
+ * p[idx[j] * stride + add[j]], per-probe data of any volume. The AVX-512 gathers take 32-bit
+ * offsets, so a volume whose per-probe arrays pass 2^31 floats (16.7 M probes with 8 x 8
  * visibility maps, 67 M with float records: shgrid.volume.query.wide_offsets) is built with the
  * portable path (QUERY_PORTABLE=1), whose offsets are size_t. */
 #if QUERY_AVX512
+#define QUERY_GATHER(p, idx) __builtin_ia32_gathersiv16sf((float16)0.0f, (p), (idx), (ushort)0xffff, 4)
 #define QUERY_GATHER_AT(p, idx, stride, add) QUERY_GATHER((p), (idx) * (stride) + (add))
 #else
 inline float16 query_gather_at(__global const float *restrict p, int16 idx, int stride, int16 add)
@@ -127,7 +114,9 @@ inline float16 query_gather_at(__global const float *restrict p, int16 idx, int 
     return *(float16 *)v;
 }
 #define QUERY_GATHER_AT(p, idx, stride, add) query_gather_at((p), (idx), (stride), (add))
+#define QUERY_GATHER(p, idx) query_gather_at((p), (idx), 1, (int16)0)
 #endif
+/* prefetches for reading and for writing */
 #ifdef __clang__
 #define QUERY_PREFETCHW(p) __builtin_prefetch((p), 1)
 #define QUERY_PREFETCH(p) __builtin_prefetch((p))
@@ -139,9 +128,8 @@ inline float16 query_gather_at(__global const float *restrict p, int16 idx, int 
 /* The validity of probes idx (16 lanes; live: the lanes in use, the others read probe 0). */
 inline float16 query_validity(__global const volume_record_t *restrict records, int16 idx)
 {
-#if QUERY_AVX512 && !defined(VOLUME_RECORD_HALF)
-    return __builtin_ia32_gathersiv16sf((float16)0.0f, records + VOLUME_RECORD_TAIL + 3,
-                                        idx * VOLUME_RECORD, (ushort)0xffff, 4);
+#ifndef VOLUME_RECORD_HALF
+    return QUERY_GATHER_AT(records + VOLUME_RECORD_TAIL + 3, idx, VOLUME_RECORD, (int16)0);
 #elif QUERY_AVX512
     /* the pair of halves (R8 or B8 and the validity) as one int, the validity its upper half */
     const int16 pair = __builtin_ia32_gathersiv16si((int16)0, (__global const int *)(records + VOLUME_RECORD_TAIL + 2),
@@ -152,11 +140,7 @@ inline float16 query_validity(__global const volume_record_t *restrict records, 
     float v[QUERY_LANES];
     *(int16 *)ii = idx;
     for (int j = 0; j < QUERY_LANES; ++j)
-#ifdef VOLUME_RECORD_HALF
         v[j] = vload_half(0, records + (size_t)ii[j] * VOLUME_RECORD + VOLUME_RECORD_TAIL + 3);
-#else
-        v[j] = records[(size_t)ii[j] * VOLUME_RECORD + VOLUME_RECORD_TAIL + 3];
-#endif
     return *(float16 *)v;
 #endif
 }

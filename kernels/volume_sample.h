@@ -34,12 +34,6 @@ typedef float volume_record_t;
 #define VS_LOAD8(rec, off) (*(__global const float8 *)((rec) + (off)))
 #define VS_LOAD4(rec, off) (*(__global const float4 *)((rec) + (off)))
 #endif
-/* How volume_locate and volume_blend_cell are declared: plain inline by default (the compiler
- * decides); an includer may define VS_INLINE first to force them inline (kernels/query.cl once
- * did; its 16-point query has its own blend now). */
-#ifndef VS_INLINE
-#define VS_INLINE inline
-#endif
 #define VS_MINI(a, b) ((a) < (b) ? (a) : (b))
 #define VS_MAXI(a, b) ((a) > (b) ? (a) : (b))
 /* NaN clamps to a: a bad point must still index inside the grid. */
@@ -59,7 +53,7 @@ typedef struct {
 } volume_cell;
 
 /* Locate p in the grid (clamped to the box). Returns 1 when p lies outside the box. */
-VS_INLINE int volume_locate(const volume_grid g, float px, float py, float pz, volume_cell *cell)
+inline int volume_locate(const volume_grid g, float px, float py, float pz, volume_cell *cell)
 {
     const int nx = g.nx, ny = g.ny, nz = g.nz;
     const int outside = px < g.lx || py < g.ly || pz < g.lz || px > g.hx || py > g.hy || pz > g.hz;
@@ -106,7 +100,7 @@ inline float3 volume_probe_moved(const volume_grid g, __global const float *rest
  * (leak control; NULL for none), renormalised. When no weight is left, the probe that `nearest`
  * names for the corner closest to p. Coefficients 0..7 of R, G, B in ar, ag, ab; (R8, G8, B8)
  * in a8. Returns the sum of weights before renormalisation. */
-VS_INLINE float volume_blend_cell(__global const volume_record_t *restrict records, __global const int *restrict nearest,
+inline float volume_blend_cell(__global const volume_record_t *restrict records, __global const int *restrict nearest,
                                const volume_grid g, const volume_cell *cell, const float *extra,
                                const int use_validity,
                                float8 *ar_out, float8 *ag_out, float8 *ab_out, float4 *a8_out)
