@@ -356,29 +356,24 @@ def direct_irradiance(arrays: SceneArrays, x, n, seed: int, probe, ray, light_sa
         if surf is not None:
             cy = np.where(surf.double_sided(t), np.abs(cy), cy)    # ... or from both sides
         ok = (d2 > 0) & (cx > 0) & (cy > 0)
-        if whole:                                    # ... less the light the geometry hides
-            hid = ok.copy()
-            hid[ok] = occluded(a.triangles, np.broadcast_to(o[:, None], y.shape)[ok], (y - o[:, None])[ok],
-                               1.0 - eps * inv_d[ok], surfaces=surf)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                lost = cx * cy / (a.pdf_a[t] * d2)
-            acc -= np.where(hid, lost, 0.0)[..., None] * a.emission[t]
-        else:
-            if surf is None:
-                le = a.emission[t]
-            else:                                    # the emission at y, weighed by its coverage
-                b1, b2 = (r1 * (1 - r2))[..., 0], (r1 * r2)[..., 0]       # y's weights of v1 and v2
-                le = np.zeros(t.shape + (3,))
-                _, _, le[ok] = surf.evaluate(t[ok], b1[ok], b2[ok])
-                cover = np.zeros(t.shape)
-                cover[ok] = coverage(surf, t[ok], b1[ok], b2[ok])
-                ok &= cover > 0                      # a hole emits nothing
-                le *= cover[..., None]
-            ok[ok] = ~occluded(a.triangles, np.broadcast_to(o[:, None], y.shape)[ok], (y - o[:, None])[ok],
-                               1.0 - eps * inv_d[ok], surfaces=surf)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                weight = cx / (a.pdf_a[t] * d2 / cy + cx / math.pi)
-            acc += np.where(ok, weight, 0.0)[..., None] * le
+        if whole or surf is None:                    # (whole emitters are uniform: their factor)
+            le = a.emission[t]
+        else:                                        # the emission at y, weighed by its coverage
+            b1, b2 = (r1 * (1 - r2))[..., 0], (r1 * r2)[..., 0]       # y's weights of v1 and v2
+            le = np.zeros(t.shape + (3,))
+            _, _, le[ok] = surf.evaluate(t[ok], b1[ok], b2[ok])
+            cover = np.zeros(t.shape)
+            cover[ok] = coverage(surf, t[ok], b1[ok], b2[ok])
+            ok &= cover > 0                          # a hole emits nothing
+            le *= cover[..., None]
+        seen = ok.copy()
+        seen[ok] = ~occluded(a.triangles, np.broadcast_to(o[:, None], y.shape)[ok], (y - o[:, None])[ok],
+                             1.0 - eps * inv_d[ok], surfaces=surf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if whole:                                # ... less the light the geometry hides
+                acc -= np.where(ok & ~seen, cx * cy / (a.pdf_a[t] * d2), 0.0)[..., None] * le
+            else:
+                acc += np.where(seen, cx / (a.pdf_a[t] * d2 / cy + cx / math.pi), 0.0)[..., None] * le
     mis_emitters = n_emissive and not whole
     if mis_emitters or not a.sky_black:              # cosine-weighted directions (Malley), stratified
         tu, tv = onb(n)
