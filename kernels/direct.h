@@ -205,13 +205,7 @@ inline float3 direct_light(__global const float *restrict nodes, __global const 
 #endif
             if (cx <= 0.0f || cy <= 0.0f)
                 continue;
-#if EMITTERS_WHOLE
-            const float3 wh = y - o;
-            if (bvh_occluded(nodes, blocks, o.x, o.y, o.z, wh.x, wh.y, wh.z, 0.0f, 1.0f - eps * inv_d BVH_ALPHA_ARGS))
-                acc -= info3(tri_info, t, TRI_EMISSION) * (cx * cy / (tri_info[TRI_INFO_FLOATS * t + TRI_PDF] * d2));
-            continue;
-#endif
-#if MATERIALS
+#if MATERIALS && !EMITTERS_WHOLE   /* (whole emitters are uniform: their factor) */
             const float b1 = r1 * (1.0f - r2), b2 = r1 * r2;   /* y's weights of v1 and v2 */
             float3 le = material_emission(mat_tri, mat_table, mat_texels, t, b1, b2);
 #if MATERIAL_ALPHA
@@ -220,17 +214,22 @@ inline float3 direct_light(__global const float *restrict nodes, __global const 
                 continue;                                       /* a hole emits nothing */
             le *= cover;
 #endif
+#else
+            const float3 le = info3(tri_info, t, TRI_EMISSION);
 #endif
             const float3 ws = y - o;
-            if (!bvh_occluded(nodes, blocks, o.x, o.y, o.z, ws.x, ws.y, ws.z, 0.0f, 1.0f - eps * inv_d BVH_ALPHA_ARGS)) {
+            const int seen = !bvh_occluded(nodes, blocks, o.x, o.y, o.z, ws.x, ws.y, ws.z, 0.0f, 1.0f - eps * inv_d
+                                           BVH_ALPHA_ARGS);
+#if EMITTERS_WHOLE   /* ... less the light the geometry hides */
+            if (!seen)
+                acc -= le * (cx * cy / (tri_info[TRI_INFO_FLOATS * t + TRI_PDF] * d2));
+#else
+            if (seen) {
                 const float p_light = tri_info[TRI_INFO_FLOATS * t + TRI_PDF] * d2 / cy;   /* per steradian */
                 const float p_cos = cx * (1.0f / PI_F);
-#if MATERIALS
                 acc += le * (cx / (p_light + p_cos));
-#else
-                acc += info3(tri_info, t, TRI_EMISSION) * (cx / (p_light + p_cos));
-#endif
             }
+#endif
         }
     }
     if (mis_emitters > 0 || !sky_black || gather >= 0) {
